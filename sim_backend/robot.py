@@ -1,0 +1,228 @@
+"""The robot abstraction every backend implements.
+
+Frames and units, everywhere in this module:
+
+* Positions are metres, angles radians, durations seconds.
+* Poses are expressed in the robot *base frame* (``panda_link0``): ``x`` forward, ``y`` left,
+  ``z`` up. Orientations are unit quaternions in ``(x, y, z, w)`` order.
+* The end-effector (EE) frame is the grasp point between the fingertips (``panda_grasptarget``):
+  its ``z`` axis is the approach axis (pointing out of the hand, down for a top-down grasp) and the
+  fingers close along its ``y`` axis.
+* Images are RGB ``uint8`` arrays of shape ``H x W x 3``; depth is ``float32`` metres ``H x W``.
+
+Motion methods block until the motion has finished, was stopped, or was refused (velocity
+commands for servoing are the exception: they return at once). A backend runs
+at most one motion at a time: a second motion request while one runs raises :class:`RobotBusy`
+instead of blending the two. :meth:`Robot.stop` may be called from any thread at any time and is
+never blocked by a running motion.
+"""
+
+from __future__ import annotations
+
+import abc
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+NUM_JOINTS = 7
+
+
+class RobotError(Exception):
+    """Base class of every error a robot backend raises on purpose."""
+
+
+class MotionRefused(RobotError):
+    """The motion was not started because it is invalid (unreachable, outside the workspace, NaN,
+    beyond joint limits). The robot has not moved."""
+
+
+class RobotBusy(RobotError):
+    """Another motion is running; the request was not started."""
+
+
+class UnknownObject(RobotError, KeyError):
+    """A scene object name (or library entry) that does not exist."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; we want it plain.
+        return str(self.args[0]) if self.args else "unknown object"
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid pose: position in metres and unit quaternion ``(x, y, z, w)``."""
+
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+
+    def as_lists(self) -> tuple[list[float], list[float]]:
+        return list(self.position), list(self.orientation)
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """A consistent snapshot of the robot, all taken at the same simulation instant."""
+
+    joint_positions: tuple[float, ...]
+    """The 7 arm joint angles, radians."""
+    gripper_width: float
+    """Distance between the fingers, metres (0 closed, about 0.08 fully open)."""
+    ee_pose: Pose
+    """End-effector (grasp point) pose in the base frame."""
+    holding_object: str | None
+    """Name of the scene object both fingers are touching, or ``None``."""
+    moving: bool
+    """Whether a motion is currently executing."""
+    time: float
+    """Backend clock in seconds (simulated time for a simulator)."""
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """One wrist-camera frame."""
+
+    rgb: np.ndarray
+    """``H x W x 3`` uint8 RGB."""
+    depth: np.ndarray | None
+    """``H x W`` float32 distance along the optical axis, metres (``None`` if not asked for)."""
+    time: float
+    """Backend clock at which the scene was captured."""
+    ee_pose: Pose
+    """End-effector pose when the frame was captured."""
+
+
+class MotionStatus(str, enum.Enum):
+    COMPLETED = "completed"
+    STOPPED = "stopped"
+    """Interrupted by :meth:`Robot.stop`; the robot holds where it was when stopped."""
+    TIMEOUT = "timeout"
+    """The controller did not settle on the target in the allowed time."""
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    status: MotionStatus
+    duration: float
+    """Backend time the motion took, seconds."""
+    details: dict = field(default_factory=dict)
+
+    @property
+    def completed(self) -> bool:
+        return self.status is MotionStatus.COMPLETED
+
+
+@dataclass(frozen=True)
+class GripperResult(MotionResult):
+    width: float = 0.0
+    holding_object: str | None = None
+
+
+class Robot(abc.ABC):
+    """A collaborative arm with a parallel gripper and a wrist camera.
+
+    Implementations must be thread-safe: any method may be called from any thread.
+    """
+
+    # -- lifecycle -------------------------------------------------------------------------
+    @abc.abstractmethod
+    def connect(self) -> None:
+        """Acquire the hardware (or start the simulator). Idempotent."""
+
+    @abc.abstractmethod
+    def disconnect(self) -> None:
+        """Stop motion and release the hardware. Idempotent."""
+
+    # -- state -----------------------------------------------------------------------------
+    @abc.abstractmethod
+    def get_state(self) -> RobotState:
+        """The current state, taken at one instant."""
+
+    # -- motion ----------------------------------------------------------------------------
+    @abc.abstractmethod
+    def move_to_joints(self, joint_positions: Sequence[float], speed: float = 1.0) -> MotionResult:
+        """Move to 7 joint angles (radians), interpolating in joint space.
+
+        ``speed`` in (0, 1] scales the joint velocity and acceleration limits. Raises
+        :class:`MotionRefused` for targets beyond the joint limits or whose end-effector pose
+        leaves the workspace, :class:`RobotBusy` while another motion runs.
+        """
+
+    @abc.abstractmethod
+    def move_to_pose(self, pose: Pose, speed: float = 1.0) -> MotionResult:
+        """Move the end effector to ``pose`` (base frame) along a straight line, slerping the
+        orientation. The whole line is checked before the robot moves: if any part of it is
+        unreachable or outside the workspace, :class:`MotionRefused` is raised and nothing moves.
+        """
+
+    @abc.abstractmethod
+    def set_ee_velocity(
+        self,
+        linear: Sequence[float],
+        angular_z: float = 0.0,
+        frame: str = "base",
+        duration: float = 0.2,
+    ) -> None:
+        """Drive the end effector at a twist, for servoing. Returns at once.
+
+        ``linear`` is ``(vx, vy, vz)`` in m/s and ``angular_z`` the rate in rad/s about the
+        ``z`` axis of ``frame``: ``"base"`` (the vertical axis, linear velocity in the base frame)
+        or ``"tool"`` (the approach axis, linear velocity in the EE frame). The other two rotation
+        rates are held at zero. The twist is a watchdog command: it lasts ``duration`` seconds
+        unless renewed by another call, then the arm decelerates and holds. Motion that would leave
+        the workspace or the joint limits stops at the boundary.
+        """
+
+    @abc.abstractmethod
+    def wait(self, seconds: float) -> None:
+        """Block until ``seconds`` of backend time have passed (simulated time in a simulator)."""
+
+    @abc.abstractmethod
+    def wait_until_idle(self, timeout: float = 30.0) -> bool:
+        """Block until no motion runs (or ``timeout`` wall seconds pass); true if idle."""
+
+    @abc.abstractmethod
+    def stop(self) -> None:
+        """Halt any motion at once and hold the current position. Never blocks on a motion."""
+
+    # -- gripper ---------------------------------------------------------------------------
+    @abc.abstractmethod
+    def open_gripper(self, width: float | None = None) -> GripperResult:
+        """Open the fingers to ``width`` metres (fully open when ``None``)."""
+
+    @abc.abstractmethod
+    def close_gripper(self) -> GripperResult:
+        """Close the fingers with the grasp force until they stop; report what is held."""
+
+    # -- sensing ---------------------------------------------------------------------------
+    @abc.abstractmethod
+    def capture_frame(self, include_depth: bool = True) -> CameraFrame:
+        """Render or grab one wrist-camera frame (RGB, and depth unless not wanted)."""
+
+    # -- convenience -----------------------------------------------------------------------
+    def __enter__(self) -> "Robot":
+        self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.disconnect()
+
+
+def validate_finite(values: Sequence[float], what: str, length: int | None = None) -> list[float]:
+    """Return ``values`` as floats, raising :class:`MotionRefused` for a wrong length or a NaN/inf."""
+    out = [float(v) for v in values]
+    if length is not None and len(out) != length:
+        raise MotionRefused(f"{what} needs {length} values, got {len(out)}")
+    if not all(math.isfinite(v) for v in out):
+        raise MotionRefused(f"{what} contains NaN or infinity: {out}")
+    return out
+
+
+def normalize_quaternion(q: Sequence[float]) -> tuple[float, float, float, float]:
+    """Unit quaternion from ``q`` (x, y, z, w); refuses a zero or non-finite quaternion."""
+    values = validate_finite(q, "orientation quaternion", 4)
+    norm = math.sqrt(sum(v * v for v in values))
+    if norm < 1e-6:
+        raise MotionRefused("orientation quaternion has zero length")
+    return tuple(v / norm for v in values)  # type: ignore[return-value]
