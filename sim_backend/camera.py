@@ -68,6 +68,14 @@ class WristCameraSpec:
         eye_w = np.asarray(ee_position) + rot @ eye
         return list(p.computeViewMatrix(eye_w, eye_w + rot @ forward, rot @ up))
 
+    def light_direction(self, ee_orientation: Sequence[float]) -> list[float]:
+        """Toward the light, base frame. The light is a ring around the lens, so every shadow
+        falls behind what casts it, out of the camera's sight."""
+        import pybullet as p
+
+        rot = np.array(p.getMatrixFromQuaternion(ee_orientation)).reshape(3, 3)
+        return list(-(rot @ self.camera_in_ee()[1]))
+
     def projection_matrix(self, width: int | None = None, height: int | None = None) -> list[float]:
         import pybullet as p
 
@@ -152,8 +160,8 @@ class RenderProcess:
         self._scene_version = -1
         log.info("wrist camera renderer started (%s)", self.renderer_name)
 
-    def render(self, scene_version: int, visual_bodies, joints, poses, view, proj, width, height,
-               want_depth: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    def render(self, scene_version: int, visual_bodies, joints, poses, view, proj, light, width,
+               height, want_depth: bool) -> tuple[np.ndarray, np.ndarray | None]:
         with self._lock:
             for attempt in (0, 1):
                 try:
@@ -161,7 +169,8 @@ class RenderProcess:
                     if scene_version != self._scene_version:
                         self._request(("scene", visual_bodies))
                         self._scene_version = scene_version
-                    return self._request(("render", joints, poses, view, proj, width, height, want_depth))
+                    return self._request(("render", joints, poses, view, proj, light, width, height,
+                                          want_depth))
                 except (EOFError, TimeoutError, BrokenPipeError, OSError):
                     log.warning("camera renderer died; restarting it")
                     self._kill_locked()

@@ -3,8 +3,10 @@
 Usage (by the parent, not by hand): ``python -m sim_backend.render_worker ROBOT_URDF RENDERER``
 
 It keeps a visual copy of the scene and answers framed pickles on stdin/stdout:
-``("scene", [VisualBody, ...])`` rebuilds the bodies; ``("render", joints, poses, view, proj, w,
-h, want_depth)`` poses the copy and renders; ``("quit",)`` ends it.
+``("scene", [VisualBody, ...])`` rebuilds the bodies; ``("render", joints, poses, view, proj,
+light, w, h, want_depth)`` poses the copy and renders; ``("quit",)`` ends it. (The EGL plugin
+draws shadows from its third frame on whatever ``shadow`` says; lighting from the camera's own
+direction keeps them out of sight.)
 """
 
 from __future__ import annotations
@@ -14,6 +16,13 @@ import pkgutil
 import sys
 
 import numpy as np
+
+
+HIDDEN = (0.0, 0.0, -10.0)
+
+
+def _look(vb) -> tuple:
+    return (vb.urdf, vb.scale, vb.fixed, vb.rgba)
 
 
 def main(argv: list[str]) -> int:
@@ -42,7 +51,10 @@ def main(argv: list[str]) -> int:
         except Exception:  # noqa: BLE001 - any failure means: use TinyRenderer
             pass
     robot = p.loadURDF(robot_urdf, useFixedBase=True, physicsClientId=client)
-    bodies: dict[int, int] = {}  # physics-side body id -> local body id
+    # Bodies are never removed: the EGL plugin leaves ghosts of removed bodies in later frames.
+    # A body no longer in the scene is hidden under the floor and reused when one like it returns.
+    bodies: dict[int, tuple[int, tuple]] = {}  # physics-side body id -> (local body id, look)
+    spare: dict[tuple, list[int]] = {}
     write_message(out_fd, ("ready", renderer_name))
     while True:
         try:
@@ -54,23 +66,31 @@ def main(argv: list[str]) -> int:
             break
         try:
             if kind == "scene":
-                for local in bodies.values():
-                    p.removeBody(local, physicsClientId=client)
-                bodies.clear()
-                for vb in message[1]:
-                    local = p.loadURDF(vb.urdf, [0, 0, -5], globalScaling=vb.scale,
-                                       useFixedBase=vb.fixed, physicsClientId=client)
-                    if vb.rgba is not None:
-                        p.changeVisualShape(local, -1, rgbaColor=vb.rgba, physicsClientId=client)
-                    bodies[vb.key] = local
+                wanted = {vb.key: vb for vb in message[1]}
+                for key in [k for k in bodies if k not in wanted or _look(wanted[k]) != bodies[k][1]]:
+                    local, look = bodies.pop(key)
+                    p.resetBasePositionAndOrientation(local, HIDDEN, [0, 0, 0, 1], physicsClientId=client)
+                    spare.setdefault(look, []).append(local)
+                for key, vb in wanted.items():
+                    if key in bodies:
+                        continue
+                    look = _look(vb)
+                    if spare.get(look):
+                        local = spare[look].pop()
+                    else:
+                        local = p.loadURDF(vb.urdf, HIDDEN, globalScaling=vb.scale,
+                                           useFixedBase=vb.fixed, physicsClientId=client)
+                        if vb.rgba is not None:
+                            p.changeVisualShape(local, -1, rgbaColor=vb.rgba, physicsClientId=client)
+                    bodies[key] = (local, look)
                 write_message(out_fd, ("ok", None))
             elif kind == "render":
-                _, joints, poses, view, proj, w, h, want_depth = message
+                _, joints, poses, view, proj, light, w, h, want_depth = message
                 for j, q in enumerate(joints):
                     p.resetJointState(robot, j, q, physicsClientId=client)
                 for key, (pos, orn) in poses.items():
-                    p.resetBasePositionAndOrientation(bodies[key], pos, orn, physicsClientId=client)
-                img = p.getCameraImage(w, h, view, proj, renderer=renderer,
+                    p.resetBasePositionAndOrientation(bodies[key][0], pos, orn, physicsClientId=client)
+                img = p.getCameraImage(w, h, view, proj, renderer=renderer, shadow=0, lightDirection=light,
                                        flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
                 rgb = np.ascontiguousarray(np.asarray(img[2], dtype=np.uint8).reshape(h, w, 4)[:, :, :3])
                 depth = np.asarray(img[3], dtype=np.float32).reshape(h, w) if want_depth else None

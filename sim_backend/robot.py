@@ -144,7 +144,7 @@ class Robot(abc.ABC):
     def move_to_joints(self, joint_positions: Sequence[float], speed: float = 1.0) -> MotionResult:
         """Move to 7 joint angles (radians), interpolating in joint space.
 
-        ``speed`` in (0, 1] scales the joint velocity and acceleration limits. Raises
+        ``speed`` in (0, 1] scales time: velocity limits by ``speed``, accelerations by its square. Raises
         :class:`MotionRefused` for targets beyond the joint limits or whose end-effector pose
         leaves the workspace, :class:`RobotBusy` while another motion runs.
         """

@@ -43,6 +43,9 @@ class ObjectSpec:
     rgba: tuple[float, float, float, float] | None = None
     """Colour override, so that objects are distinct in the wrist camera."""
     mass: float | None = None
+    rest_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Orientation (roll, pitch, yaw) in which the object rests stably on the table; placement
+    yaws are applied on top of it (the duck's mesh, for one, is modelled lying on its side)."""
     description: str = ""
 
 
@@ -50,19 +53,20 @@ OBJECT_LIBRARY: dict[str, ObjectSpec] = {
     spec.name: spec
     for spec in [
         ObjectSpec("mug", "objects/mug.urdf", 0.6, mass=0.15, description="red mug with a handle"),
-        ObjectSpec("duck", "duck_vhacd.urdf", 0.7, description="yellow rubber duck"),
-        ObjectSpec("lego", "lego/lego.urdf", 1.0, rgba=(0.1, 0.45, 0.95, 1.0),
-                   description="blue 2x2 lego brick"),
-        ObjectSpec("jenga", "jenga/jenga.urdf", 1.0, description="wooden jenga block, 15 x 5 x 3 cm"),
-        ObjectSpec("cube", "cube_small.urdf", 1.0, rgba=(0.15, 0.75, 0.25, 1.0),
-                   description="green 5 cm cube"),
-        ObjectSpec("teddy", "teddy_vhacd.urdf", 0.7, description="teddy bear"),
-        ObjectSpec("blob_crimson", "random_urdfs/001/001.urdf", 0.45,
-                   description="dark red random shape"),
-        ObjectSpec("blob_orange", "random_urdfs/020/020.urdf", 0.45,
-                   description="orange random shape"),
-        ObjectSpec("blob_magenta", "random_urdfs/022/022.urdf", 0.4,
-                   description="magenta random shape"),
+        ObjectSpec("duck", "duck_vhacd.urdf", 0.7, rest_rpy=(math.pi / 2, 0.0, 0.0), description="yellow rubber duck"),
+        ObjectSpec("lego", "lego/lego.urdf", 1.0, rgba=(0.1, 0.7, 0.75, 1.0),
+                   description="teal 2x2 lego brick"),
+        ObjectSpec("jenga", "jenga/jenga.urdf", 0.45, description="wooden jenga block, 6.8 x 2.3 x 1.4 cm"),
+        ObjectSpec("cube", "cube_small.urdf", 1.0, rgba=(0.95, 0.55, 0.1, 1.0),
+                   description="orange 5 cm cube"),
+        ObjectSpec("teddy", "teddy_vhacd.urdf", 0.7, rest_rpy=(-0.17, -0.037, 0.0),
+                   description="teddy bear"),
+        ObjectSpec("blob_purple", "random_urdfs/005/005.urdf", 0.45,
+                   description="purple stepped block (random_urdfs 005)"),
+        ObjectSpec("blob_mauve", "random_urdfs/028/028.urdf", 0.45,
+                   description="mauve T-shaped block (random_urdfs 028)"),
+        ObjectSpec("blob_green", "random_urdfs/032/032.urdf", 0.45,
+                   description="green H-shaped block (random_urdfs 032)"),
     ]
 }
 
@@ -100,7 +104,9 @@ class SceneObject:
     body: int
     spec: ObjectSpec
     local_aabb: tuple[np.ndarray, np.ndarray]
-    """Axis-aligned box of the geometry in the object's own frame (at identity orientation)."""
+    """Axis-aligned box of the geometry relative to the base position, at yaw 0 in the rest
+    orientation: the object's own x, y, z axes."""
+    rest_orientation: tuple[float, float, float, float]
 
 
 @dataclass(frozen=True)
@@ -116,11 +122,9 @@ class ObjectInfo:
     aabb_max: tuple[float, float, float]
     size: tuple[float, float, float]
     """Extent of the geometry along the object's own x, y, z axes, metres."""
+    center: tuple[float, float, float]
+    """Centre of the geometry's box (not the URDF origin, which is offset for some meshes)."""
     description: str = ""
-
-    @property
-    def center(self) -> tuple[float, float, float]:
-        return tuple((a + b) / 2 for a, b in zip(self.aabb_min, self.aabb_max))  # type: ignore
 
     def top_down_grasp(self) -> tuple[tuple[float, float, float], float]:
         """An oracle grasp for scripts and tests: the grasp point (at the geometry's centre, not
@@ -206,7 +210,8 @@ class Scene:
         name = name or self._free_name(spec.name)
         if name in self.objects:
             raise MotionRefused(f"an object named {name!r} is already in the scene")
-        body = p.loadURDF(resolve_urdf(spec.urdf), [0, 0, 2.0], globalScaling=spec.scale,
+        rest = p.getQuaternionFromEuler(spec.rest_rpy)
+        body = p.loadURDF(resolve_urdf(spec.urdf), [0, 0, 2.0], rest, globalScaling=spec.scale,
                           physicsClientId=self.client)
         if spec.rgba is not None:
             p.changeVisualShape(body, -1, rgbaColor=spec.rgba, physicsClientId=self.client)
@@ -217,7 +222,7 @@ class Scene:
         base_pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
         lo, hi = (np.array(v) for v in p.getAABB(body, -1, physicsClientId=self.client))
         local = (lo - np.array(base_pos), hi - np.array(base_pos))
-        self.objects[name] = SceneObject(name, kind, body, spec, local)
+        self.objects[name] = SceneObject(name, kind, body, spec, local, tuple(rest))
         self.version += 1
         try:
             if position is None:
@@ -269,7 +274,9 @@ class Scene:
             yaw = 0.0 if yaw is None else float(yaw)
             if not math.isfinite(yaw):
                 raise MotionRefused("yaw must be finite")
-            quat = list(p.getQuaternionFromEuler([0, 0, yaw]))
+            _, quat = p.multiplyTransforms([0, 0, 0], p.getQuaternionFromEuler([0, 0, yaw]),
+                                           [0, 0, 0], obj.rest_orientation)
+            quat = list(quat)
         x, y = values[0], values[1]
         if not (-1.0 <= x <= 1.5 and -1.0 <= y <= 1.0):
             raise MotionRefused(f"position ({x:.3f}, {y:.3f}) is off the table")
@@ -313,7 +320,12 @@ class Scene:
         pos, orn = p.getBasePositionAndOrientation(obj.body, physicsClientId=self.client)
         lo, hi = p.getAABB(obj.body, -1, physicsClientId=self.client)
         size = tuple(float(v) for v in obj.local_aabb[1] - obj.local_aabb[0])
-        yaw = p.getEulerFromQuaternion(orn)[2]
+        # Yaw relative to the rest orientation: the heading of the object's own x axis.
+        _, relative = p.multiplyTransforms([0, 0, 0], orn, [0, 0, 0],
+                                           p.invertTransform([0, 0, 0], obj.rest_orientation)[1])
+        rot = np.array(p.getMatrixFromQuaternion(relative)).reshape(3, 3)
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        center = np.array(pos) + rot @ ((obj.local_aabb[0] + obj.local_aabb[1]) / 2)
         return ObjectInfo(
             name=name,
             kind=obj.kind,
@@ -322,6 +334,7 @@ class Scene:
             aabb_min=tuple(lo),
             aabb_max=tuple(hi),
             size=size,  # type: ignore[arg-type]
+            center=tuple(float(v) for v in center),  # type: ignore[arg-type]
             description=obj.spec.description,
         )
 
@@ -358,7 +371,10 @@ class Scene:
         lo, hi = obj.local_aabb
         corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
                             for z in (lo[2], hi[2])])
-        rot = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        # The box was measured in the rest orientation: rotate it by what ``quat`` adds to that.
+        _, relative = p.multiplyTransforms([0, 0, 0], quat, [0, 0, 0],
+                                           p.invertTransform([0, 0, 0], obj.rest_orientation)[1])
+        rot = np.array(p.getMatrixFromQuaternion(relative)).reshape(3, 3)
         lowest = (corners @ rot.T)[:, 2].min()
         return TABLE_TOP + 0.001 - lowest
 

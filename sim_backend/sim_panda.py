@@ -74,8 +74,9 @@ TOP_DOWN = tuple(p.getQuaternionFromEuler([math.pi, 0.0, 0.0]))
 
 
 def top_down_orientation(yaw: float) -> tuple[float, float, float, float]:
-    """Gripper pointing straight down, rotated by ``yaw`` about the vertical axis."""
-    return tuple(p.getQuaternionFromEuler([math.pi, 0.0, -yaw]))  # type: ignore[return-value]
+    """Gripper pointing straight down, turned by ``yaw`` (counter-clockwise seen from above) from
+    the ready pose's orientation, in which the fingers close along the base y axis."""
+    return tuple(p.getQuaternionFromEuler([math.pi, 0.0, yaw]))  # type: ignore[return-value]
 
 
 @dataclass
@@ -293,6 +294,8 @@ class SimPanda(Robot):
         self._stop_requested = threading.Event()
         self._halted = threading.Event()
         self._motion: _Motion | None = None
+        self._path: list[tuple[float, tuple[float, float, float]]] = []
+        self._path_motion: _Motion | None = None
         self._waiters: list[tuple[float, threading.Event]] = []
         self._sim_time = 0.0
         self._steps = 0
@@ -315,8 +318,9 @@ class SimPanda(Robot):
             p.setGravity(0, 0, -9.81, physicsClientId=c)
             p.setTimeStep(cfg.time_step, physicsClientId=c)
             p.setPhysicsEngineParameter(numSolverIterations=cfg.solver_iterations, physicsClientId=c)
-            self.robot_body = p.loadURDF(PANDA_URDF, useFixedBase=True,
-                                         flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+            # Inertia from the collision shapes: the URDF's own inertia tensors make the wrist
+            # joints ring for a second after an abrupt stop.
+            self.robot_body = p.loadURDF(PANDA_URDF, useFixedBase=True, physicsClientId=c)
             for j, v in zip(ARM_JOINTS, READY_POSE):
                 p.resetJointState(self.robot_body, j, float(v), physicsClientId=c)
             # Bullet keeps one velocity cap per multibody, not per joint: set it to the fastest
@@ -375,6 +379,7 @@ class SimPanda(Robot):
                 self._halted.set()
             motion = self._motion
             if motion is not None:
+                self._trace(motion)
                 try:
                     result = motion.tick(self)
                 except Exception as exc:  # noqa: BLE001 - a bug must not kill the physics thread
@@ -397,6 +402,13 @@ class SimPanda(Robot):
                 elif delay < -0.25:  # far behind (e.g. the process was suspended): don't sprint
                     next_wall = time.perf_counter()
                     self._lag_resets += 1
+
+    def _trace(self, motion: _Motion) -> None:
+        """Record the end-effector path of the current motion (every other step)."""
+        if motion is not self._path_motion:
+            self._path_motion, self._path = motion, []
+        if self._steps % 2 == 0:
+            self._path.append((self._sim_time, self._ee_link_state()[0]))
 
     def _drain_commands(self) -> None:
         while True:
@@ -557,6 +569,10 @@ class SimPanda(Robot):
                 "real_time_factor": self._sim_time / wall if wall > 0 else 0.0,
                 "lag_resets": self._lag_resets}
 
+    def last_motion_path(self) -> list[tuple[float, tuple[float, float, float]]]:
+        """``(time, ee_position)`` samples of the latest (or running) motion, 120 per second."""
+        return list(self._path)
+
     def forward_kinematics(self, joint_positions: Sequence[float]) -> Pose:
         assert self._kin is not None
         return self._kin.forward(validate_finite(joint_positions, "joint positions", 7))
@@ -570,7 +586,7 @@ class SimPanda(Robot):
         self._ensure_idle()
         start = np.array(self.get_state().joint_positions)
         traj = joint_trajectory(np.vstack([start, q_goal]), JOINT_VELOCITY * speed,
-                                JOINT_ACCELERATION * self.config.acceleration_scale * speed)
+                                JOINT_ACCELERATION * self.config.acceleration_scale * speed**2)
         return self._run(_TrajectoryMotion(traj, self.config.joint_tolerance,
                                            self.config.settle_timeout, {"kind": "joint"}))
 
@@ -617,10 +633,10 @@ class SimPanda(Robot):
         cfg = self.config
         caps_v = [cfg.max_linear_speed * speed / distance if distance > 1e-6 else math.inf,
                   cfg.max_angular_speed * speed / angle if angle > 1e-6 else math.inf]
-        caps_a = [cfg.max_linear_acceleration * speed / distance if distance > 1e-6 else math.inf,
-                  cfg.max_angular_acceleration * speed / angle if angle > 1e-6 else math.inf]
+        caps_a = [cfg.max_linear_acceleration * speed**2 / distance if distance > 1e-6 else math.inf,
+                  cfg.max_angular_acceleration * speed**2 / angle if angle > 1e-6 else math.inf]
         traj = joint_trajectory(waypoints, JOINT_VELOCITY * speed,
-                                JOINT_ACCELERATION * cfg.acceleration_scale * speed, u,
+                                JOINT_ACCELERATION * cfg.acceleration_scale * speed**2, u,
                                 s_dot_cap=min(caps_v), s_ddot_cap=min(caps_a))
         return self._run(_TrajectoryMotion(traj, cfg.joint_tolerance, cfg.settle_timeout,
                                            {"kind": "cartesian", "waypoints": len(waypoints)}))
@@ -717,7 +733,8 @@ class SimPanda(Robot):
 
         version, bodies, joints, poses, (pos, orn), t = self._call(snapshot)
         rgb, zbuf = self._renderer.render(version, bodies, joints, poses, spec.view_matrix(pos, orn),
-                                          spec.projection_matrix(w, h), w, h, include_depth)
+                                          spec.projection_matrix(w, h), spec.light_direction(orn),
+                                          w, h, include_depth)
         depth = spec.linear_depth(zbuf) if zbuf is not None else None
         return CameraFrame(rgb=rgb, depth=depth, time=t, ee_pose=Pose(tuple(pos), tuple(orn)))
 
