@@ -292,6 +292,8 @@ class SimPanda(Robot):
         self._thread: threading.Thread | None = None
         self._running = threading.Event()
         self._stop_requested = threading.Event()
+        self._stop_generation = 0
+        """Counts stop() calls: a motion planned before a stop must not start after it."""
         self._halted = threading.Event()
         self._motion: _Motion | None = None
         self._path: list[tuple[float, tuple[float, float, float]]] = []
@@ -313,39 +315,46 @@ class SimPanda(Robot):
                 return
             cfg = self.config
             self._client = p.connect(p.GUI if cfg.gui else p.DIRECT)
-            c = self._client
-            p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
-            p.setGravity(0, 0, -9.81, physicsClientId=c)
-            p.setTimeStep(cfg.time_step, physicsClientId=c)
-            p.setPhysicsEngineParameter(numSolverIterations=cfg.solver_iterations, physicsClientId=c)
-            # Inertia from the collision shapes: the URDF's own inertia tensors make the wrist
-            # joints ring for a second after an abrupt stop.
-            self.robot_body = p.loadURDF(PANDA_URDF, useFixedBase=True, physicsClientId=c)
-            for j, v in zip(ARM_JOINTS, READY_POSE):
-                p.resetJointState(self.robot_body, j, float(v), physicsClientId=c)
-            # Bullet keeps one velocity cap per multibody, not per joint: set it to the fastest
-            # joint's limit; trajectories respect each joint's own limit.
-            p.changeDynamics(self.robot_body, 0, maxJointVelocity=float(JOINT_VELOCITY.max()),
-                             physicsClientId=c)
-            for j in FINGER_JOINTS:
-                p.resetJointState(self.robot_body, j, FINGER_MAX, physicsClientId=c)
-                p.changeDynamics(self.robot_body, j, lateralFriction=1.5, spinningFriction=0.003,
-                                 frictionAnchor=True, physicsClientId=c)
-            self.scene = Scene(c, np.random.default_rng(cfg.seed))
-            self.scene.build_static()
-            if cfg.scene_preset:
-                self.scene.reset(cfg.scene_preset)
-            self._command_arm(READY_POSE, np.zeros(7))
-            self._command_fingers(FINGER_MAX, cfg.gripper_force)
-            self._kin = PandaKinematics()
-            self._renderer = RenderProcess(_data_file(PANDA_URDF),
-                                           cfg.renderer)
+            try:
+                self._build_world(self._client)
+                self._kin = PandaKinematics()
+            except BaseException:
+                p.disconnect(self._client)
+                self._client = None
+                raise
+            self._renderer = RenderProcess(_data_file(PANDA_URDF), cfg.renderer)
             self._wall_start = time.perf_counter()
             self._running.set()
             self._thread = threading.Thread(target=self._physics_loop, name="cobot-physics", daemon=True)
             self._thread.start()
         # Let objects settle on the table before anyone looks.
         self.wait(0.25)
+
+    def _build_world(self, c: int) -> None:
+        cfg = self.config
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setTimeStep(cfg.time_step, physicsClientId=c)
+        p.setPhysicsEngineParameter(numSolverIterations=cfg.solver_iterations, physicsClientId=c)
+        # Inertia from the collision shapes: the URDF's own inertia tensors make the wrist
+        # joints ring for a second after an abrupt stop.
+        self.robot_body = p.loadURDF(PANDA_URDF, useFixedBase=True, physicsClientId=c)
+        for j, v in zip(ARM_JOINTS, READY_POSE):
+            p.resetJointState(self.robot_body, j, float(v), physicsClientId=c)
+        # Bullet keeps one velocity cap per multibody, not per joint: set it to the fastest
+        # joint's limit; trajectories respect each joint's own limit.
+        p.changeDynamics(self.robot_body, 0, maxJointVelocity=float(JOINT_VELOCITY.max()),
+                         physicsClientId=c)
+        for j in FINGER_JOINTS:
+            p.resetJointState(self.robot_body, j, FINGER_MAX, physicsClientId=c)
+            p.changeDynamics(self.robot_body, j, lateralFriction=1.5, spinningFriction=0.003,
+                             frictionAnchor=True, physicsClientId=c)
+        self.scene = Scene(c, np.random.default_rng(cfg.seed))
+        self.scene.build_static()
+        if cfg.scene_preset:
+            self.scene.reset(cfg.scene_preset)
+        self._command_arm(READY_POSE, np.zeros(7))
+        self._command_fingers(FINGER_MAX, cfg.gripper_force)
 
     def disconnect(self) -> None:
         with self._connect_lock:
@@ -373,6 +382,10 @@ class SimPanda(Robot):
         next_wall = time.perf_counter()
         while self._running.is_set():
             self._drain_commands()
+            if not self.config.realtime:
+                # Let other threads in: without a sleep the GIL rarely changes hands while the
+                # loop runs flat out, and callers wait up to a second for their answer.
+                time.sleep(0)
             if self._stop_requested.is_set():
                 self._halt()
                 self._stop_requested.clear()
@@ -534,15 +547,21 @@ class SimPanda(Robot):
             time=self._sim_time,
         )
 
-    def _start(self, motion: _Motion) -> None:
-        """Physics thread: make ``motion`` the active one, or refuse if another runs."""
+    def _start(self, motion: _Motion, stop_generation: int | None = None) -> None:
+        """Physics thread: make ``motion`` the active one, or refuse if another runs. A motion
+        whose planning began before the latest stop() ends at once as stopped."""
         if self._motion is not None:
             raise RobotBusy(f"the robot is busy with a {self._motion.kind} motion")
+        if stop_generation is not None and stop_generation != self._stop_generation:
+            motion.finish(MotionResult(MotionStatus.STOPPED, 0.0, {"reason": "stop requested"}))
+            return
         motion.begin(self)
         self._motion = motion
 
-    def _run(self, motion: _Motion) -> MotionResult:
-        self._call(lambda: self._start(motion))
+    def _run(self, motion: _Motion, stop_generation: int) -> MotionResult:
+        """Hand ``motion`` to the physics thread and wait for it to end. ``stop_generation`` is
+        the stop counter read before the motion was planned."""
+        self._call(lambda: self._start(motion, stop_generation))
         while not motion.finished.wait(0.5):
             if not self._running.is_set():
                 raise RobotError("the robot was disconnected during the motion")
@@ -579,6 +598,7 @@ class SimPanda(Robot):
 
     # -- motion ----------------------------------------------------------------------------
     def move_to_joints(self, joint_positions: Sequence[float], speed: float = 1.0) -> MotionResult:
+        stop_generation = self._stop_generation
         q_goal = np.array(validate_finite(joint_positions, "joint positions", 7))
         speed = _check_speed(speed)
         self._check_joint_limits(q_goal)
@@ -588,7 +608,8 @@ class SimPanda(Robot):
         traj = joint_trajectory(np.vstack([start, q_goal]), JOINT_VELOCITY * speed,
                                 JOINT_ACCELERATION * self.config.acceleration_scale * speed**2)
         return self._run(_TrajectoryMotion(traj, self.config.joint_tolerance,
-                                           self.config.settle_timeout, {"kind": "joint"}))
+                                           self.config.settle_timeout, {"kind": "joint"}),
+                         stop_generation)
 
     def plan_cartesian(self, pose: Pose, start_q: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """IK waypoints (N x 7) along the straight line from the current pose to ``pose``, and
@@ -624,6 +645,7 @@ class SimPanda(Robot):
         return np.array(waypoints), u
 
     def move_to_pose(self, pose: Pose, speed: float = 1.0) -> MotionResult:
+        stop_generation = self._stop_generation
         speed = _check_speed(speed)
         self._ensure_idle()
         waypoints, u = self.plan_cartesian(pose)
@@ -639,7 +661,8 @@ class SimPanda(Robot):
                                 JOINT_ACCELERATION * cfg.acceleration_scale * speed**2, u,
                                 s_dot_cap=min(caps_v), s_ddot_cap=min(caps_a))
         return self._run(_TrajectoryMotion(traj, cfg.joint_tolerance, cfg.settle_timeout,
-                                           {"kind": "cartesian", "waypoints": len(waypoints)}))
+                                           {"kind": "cartesian", "waypoints": len(waypoints)}),
+                         stop_generation)
 
     def set_ee_velocity(self, linear: Sequence[float], angular_z: float = 0.0, frame: str = "base",
                         duration: float = 0.2) -> None:
@@ -674,6 +697,7 @@ class SimPanda(Robot):
         self._call(command)
 
     def stop(self) -> None:
+        self._stop_generation += 1
         if not self._running.is_set():
             return
         self._halted.clear()
@@ -710,10 +734,12 @@ class SimPanda(Robot):
         (width,) = validate_finite([width], "gripper width")
         if not 0.0 <= width <= 2 * FINGER_MAX:
             raise MotionRefused(f"gripper width must be between 0 and {2 * FINGER_MAX} m, got {width}")
-        return self._run(_GripperMotion(width, self.config.gripper_force, self.config.gripper_speed))  # type: ignore[return-value]
+        motion = _GripperMotion(width, self.config.gripper_force, self.config.gripper_speed)
+        return self._run(motion, self._stop_generation)  # type: ignore[return-value]
 
     def close_gripper(self) -> GripperResult:
-        return self._run(_GripperMotion(0.0, self.config.gripper_force, self.config.gripper_speed))  # type: ignore[return-value]
+        motion = _GripperMotion(0.0, self.config.gripper_force, self.config.gripper_speed)
+        return self._run(motion, self._stop_generation)  # type: ignore[return-value]
 
     # -- camera ----------------------------------------------------------------------------
     def capture_frame(self, include_depth: bool = True, width: int | None = None,

@@ -223,3 +223,50 @@ def _wait_for(predicate, timeout=5.0) -> bool:
             return True
         time.sleep(0.001)
     return False
+
+
+def test_stop_during_planning_cancels_the_motion_before_it_starts(robot):
+    """stop() while a Cartesian line is still being planned: the motion never starts."""
+    import time
+
+    results = []
+    start_q = np.array(robot.get_state().joint_positions)
+    thread = threading.Thread(target=lambda: results.append(
+        robot.move_to_pose(Pose((0.6, 0.3, 0.1), top_down_orientation(1.0)))))
+    thread.start()
+    time.sleep(0.01)  # planning 60-odd IK waypoints takes ~100 ms
+    robot.stop()
+    thread.join(10)
+    assert results[0].status is MotionStatus.STOPPED
+    robot.wait(0.2)
+    assert np.max(np.abs(np.array(robot.get_state().joint_positions) - start_q)) < 1e-3
+
+
+def test_queries_answer_promptly_while_a_motion_runs_flat_out(robot):
+    """In benchmark mode the physics thread must still let callers' queries through (without
+    yielding the GIL each step, a query waited up to a second)."""
+    import time
+
+    thread = threading.Thread(target=robot.move_to_pose,
+                              args=(Pose((0.6, 0.25, 0.1), top_down_orientation(1.0)), 0.05))
+    thread.start()
+    try:
+        latencies = []
+        while thread.is_alive():
+            t0 = time.perf_counter()
+            robot.get_state()
+            latencies.append(time.perf_counter() - t0)
+        assert len(latencies) > 500
+        assert max(latencies) < 0.4
+    finally:
+        robot.stop()
+        thread.join(10)
+
+
+def test_connect_with_an_unknown_preset_fails_cleanly():
+    from sim_backend.robot import UnknownObject
+
+    broken = SimPanda(SimPandaConfig(realtime=False, scene_preset="nonexistent"))
+    with pytest.raises(UnknownObject):
+        broken.connect()
+    assert not broken.connected

@@ -87,6 +87,7 @@ def test_reset_to_a_preset(robot):
 )
 def test_bad_scene_requests_are_refused_and_change_nothing(robot, call, error):
     robot.add_object("mug", position=(0.5, 0.1))
+    robot.wait(0.3)  # placed 1 mm above the table: let it settle
     before = robot.list_objects()
     with pytest.raises(error):
         call(robot)

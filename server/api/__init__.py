@@ -1,0 +1,1 @@
+"""The REST API: routers under ``routes/``, shared dependencies in ``deps``."""

@@ -1,0 +1,42 @@
+"""Dependencies shared by the routers."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Query, Request
+
+from server.core.config import Settings
+from server.services.robot import RobotService
+from server.services.scene import SceneService
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_robot_service(request: Request) -> RobotService:
+    return request.app.state.robot_service
+
+
+def get_scene_service(request: Request) -> SceneService:
+    return request.app.state.scene_service
+
+
+def wait_query(
+    wait: Annotated[bool | None, Query(description="false: answer 202 as soon as the motion runs")] = None,
+) -> bool | None:
+    return wait
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+RobotServiceDep = Annotated[RobotService, Depends(get_robot_service)]
+SceneServiceDep = Annotated[SceneService, Depends(get_scene_service)]
+WaitQuery = Annotated[bool | None, Depends(wait_query)]
+
+
+def resolve_wait(body_wait: bool | None, query_wait: bool | None) -> bool:
+    """The body's ``wait`` wins over the query's; both absent means wait."""
+    if body_wait is not None:
+        return body_wait
+    return True if query_wait is None else query_wait

@@ -1,0 +1,1 @@
+"""Benchmarks run by ``cobot bench ...`` (each subcommand lives in its own module)."""

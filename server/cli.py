@@ -1,0 +1,116 @@
+"""The ``cobot`` command.
+
+Usage::
+
+    cobot serve                       # API on 127.0.0.1:8000, simulated Panda in real time
+    cobot serve --port 9000 --log-level debug
+    COBOT_API_TOKEN=... cobot serve --host 0.0.0.0
+    cobot bench sim --help            # simulator benchmarks (options belong to the benchmark)
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import ipaddress
+import logging
+import sys
+from typing import Sequence
+
+log = logging.getLogger(__name__)
+
+LOG_LEVELS = ("debug", "info", "warning", "error")
+
+
+def configure_logging(level: str) -> None:
+    logging.basicConfig(level=level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def serve(args: argparse.Namespace) -> int:
+    import uvicorn
+    from pydantic import ValidationError
+
+    from server.core.config import Settings
+    from server.main import create_app
+
+    overrides = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        print(f"cobot serve: invalid settings:\n{exc}", file=sys.stderr)
+        return 2
+    if not is_loopback(settings.host) and settings.api_token is None:
+        print(f"cobot serve: refusing to listen on {settings.host}, which is reachable from other "
+              "machines, without COBOT_API_TOKEN set; use --host 127.0.0.1 or set a token",
+              file=sys.stderr)
+        return 2
+    configure_logging(args.log_level)
+    try:
+        app = create_app(settings)
+    except ValueError as exc:
+        print(f"cobot serve: {exc}", file=sys.stderr)
+        return 2
+    log.info("serving on http://%s:%d (API docs at /docs)", settings.host, settings.port)
+    # Camera streams never end on their own: give them a few seconds at shutdown, then cut them.
+    uvicorn.run(app, host=settings.host, port=settings.port, log_config=None,
+                log_level=args.log_level, timeout_graceful_shutdown=3)
+    return 0
+
+
+def bench_sim(argv: Sequence[str]) -> int:
+    try:
+        module = importlib.import_module("server.bench.sim")
+    except ModuleNotFoundError as exc:
+        if exc.name != "server.bench.sim":
+            raise
+        print("cobot bench sim: the simulator benchmark (server.bench.sim) is not available yet",
+              file=sys.stderr)
+        return 2
+    return int(module.run(list(argv)) or 0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cobot", description="Cobot Demonstrator: program a "
+                                     "simulated Franka Panda by demonstration.")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    serve_parser = commands.add_parser("serve", help="run the web API and the simulated robot",
+                                       description="Run the web API and the simulated robot. "
+                                       "Settings come from COBOT_* environment variables; "
+                                       "options here override them.")
+    serve_parser.add_argument("--host", help="address to listen on (default: COBOT_HOST or 127.0.0.1)")
+    serve_parser.add_argument("--port", type=int, help="port to listen on (default: COBOT_PORT or 8000)")
+    serve_parser.add_argument("--log-level", choices=LOG_LEVELS, default="info")
+
+    bench_parser = commands.add_parser("bench", help="benchmarks")
+    benches = bench_parser.add_subparsers(dest="bench", required=True, metavar="BENCH")
+    # Options after "sim" belong to the benchmark itself, which parses them.
+    benches.add_parser("sim", help="simulator benchmarks (see `cobot bench sim --help`)", add_help=False)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if args.command == "bench" and args.bench == "sim":
+        return bench_sim(argv[argv.index("sim") + 1:])
+    if extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command == "serve":
+        return serve(args)
+    parser.error(f"unknown command {args.command!r}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

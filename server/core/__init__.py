@@ -1,0 +1,1 @@
+"""Cross-cutting pieces of the server: settings (and, later, the database session)."""

@@ -1,0 +1,55 @@
+"""Server settings: the one place that reads the environment.
+
+Every field can be set through an environment variable named ``COBOT_`` + the field name in
+upper case, e.g. ``COBOT_PORT=9000`` or ``COBOT_DATABASE_URL=postgresql+psycopg://...``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_DATA_DIR = Path("~/.cobot")
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="COBOT_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=1, le=65535)
+    data_dir: Path = DEFAULT_DATA_DIR
+    """Where the SQLite database, task queue and logs live (not created until needed)."""
+    database_url: str | None = None
+    """SQLAlchemy URL; defaults to a SQLite file in ``data_dir``."""
+    redis_url: str | None = None
+    """Redis for the task queue when scaling out; ``None`` uses the embedded SQLite queue."""
+    viser_port: int = Field(8080, ge=1, le=65535)
+    camera_width: int = Field(640, ge=64, le=1920)
+    camera_height: int = Field(480, ge=48, le=1080)
+    camera_fps: int = Field(15, ge=1, le=60)
+    """Upper bound on how often the wrist camera is rendered for streams."""
+    realtime: bool = True
+    """Run the simulation at wall-clock rate (false: as fast as the CPU allows)."""
+    renderer: Literal["auto", "egl", "tiny"] = "auto"
+    scene_preset: str = Field("default", min_length=1)
+    api_token: str | None = Field(None, repr=False)
+    """Reserved for authenticating API clients; binding a non-loopback host requires it."""
+
+    @field_validator("data_dir")
+    @classmethod
+    def _expand_data_dir(cls, value: Path) -> Path:
+        return value.expanduser()
+
+    @field_validator("database_url", "redis_url", "api_token")
+    @classmethod
+    def _empty_is_none(cls, value: str | None) -> str | None:
+        return value or None
+
+    @model_validator(mode="after")
+    def _default_database_url(self) -> "Settings":
+        if self.database_url is None:
+            self.database_url = f"sqlite:///{self.data_dir / 'cobot.db'}"
+        return self

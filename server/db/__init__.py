@@ -1,0 +1,1 @@
+"""Database: models (the dataset store), engine and sessions, migrations."""

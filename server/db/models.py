@@ -1,0 +1,121 @@
+"""The dataset store: demonstrations, their steps, camera frames and extra examples.
+
+Frames are PNG bytes in the database, deduplicated by sha256, so a worker on another machine
+needs nothing but the database. Poses are stored as the robot reports them: position in metres
+and quaternion (x, y, z, w), both in the robot base frame.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+
+from sqlalchemy import (
+    JSON,
+    CheckConstraint,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    LargeBinary,
+    MetaData,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+ACTIONS = ("move", "pick", "place")
+
+# Stable constraint names, so that migrations are identical on SQLite and PostgreSQL.
+NAMING = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+def utcnow() -> datetime:
+    return datetime.now(timezone.utc)
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING)
+
+
+class Frame(Base):
+    """A wrist-camera image, stored once however many steps and examples use it."""
+
+    __tablename__ = "frames"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    sha256: Mapped[str] = mapped_column(String(64), unique=True)
+    png: Mapped[bytes] = mapped_column(LargeBinary)
+    width: Mapped[int] = mapped_column(Integer)
+    height: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Demonstration(Base):
+    __tablename__ = "demonstrations"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    description: Mapped[str] = mapped_column(Text, default="")
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+
+    steps: Mapped[list["Step"]] = relationship(
+        back_populates="demonstration", order_by="Step.position", cascade="all, delete-orphan",
+        passive_deletes=True,
+    )
+
+
+class Step(Base):
+    """One recorded step: where the robot was, what it did there and what the camera saw."""
+
+    __tablename__ = "steps"
+    __table_args__ = (
+        UniqueConstraint("demonstration_id", "position", name="uq_steps_demonstration_position"),
+        CheckConstraint("action IN ('move', 'pick', 'place')", name="action"),
+        CheckConstraint("position >= 0", name="position_non_negative"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    demonstration_id: Mapped[int] = mapped_column(
+        ForeignKey("demonstrations.id", ondelete="CASCADE"), index=True)
+    position: Mapped[int] = mapped_column(Integer)
+    """0-based place in the demonstration; contiguous within a demonstration."""
+    action: Mapped[str] = mapped_column(String(8))
+    ee_position: Mapped[list[float]] = mapped_column(JSON)
+    ee_orientation: Mapped[list[float]] = mapped_column(JSON)
+    joint_positions: Mapped[list[float]] = mapped_column(JSON)
+    gripper_width: Mapped[float] = mapped_column(Float)
+    controller: Mapped[str | None] = mapped_column(String(40), nullable=True)
+    """Controller override; ``None`` uses the default for the action."""
+    frame_id: Mapped[int | None] = mapped_column(ForeignKey("frames.id"), nullable=True, index=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+
+    demonstration: Mapped[Demonstration] = relationship(back_populates="steps")
+    frame: Mapped[Frame | None] = relationship()
+    examples: Mapped[list["Example"]] = relationship(
+        back_populates="step", order_by="Example.id", cascade="all, delete-orphan", passive_deletes=True)
+
+
+class Example(Base):
+    """An extra hover frame (and poses) for a pick step, from one more demonstration."""
+
+    __tablename__ = "examples"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    step_id: Mapped[int] = mapped_column(ForeignKey("steps.id", ondelete="CASCADE"), index=True)
+    frame_id: Mapped[int] = mapped_column(ForeignKey("frames.id"), index=True)
+    ee_position: Mapped[list[float]] = mapped_column(JSON)
+    ee_orientation: Mapped[list[float]] = mapped_column(JSON)
+    joint_positions: Mapped[list[float]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    step: Mapped[Step] = relationship(back_populates="examples")
+    frame: Mapped[Frame] = relationship()

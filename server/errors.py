@@ -1,0 +1,96 @@
+"""Errors of the service layer and their HTTP mapping (every error body is ``{"detail": ...}``).
+
+| raised                                  | status |
+|-----------------------------------------|--------|
+| request validation (pydantic)           | 422    |
+| ``MotionRefused``, ``InvalidRequest``   | 422    |
+| ``UnknownObject``                       | 404    |
+| ``RobotBusy``, ``Conflict``             | 409    |
+| ``NotSupported``                        | 501    |
+| other ``RobotError``, ``TimeoutError``  | 503    |
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from sim_backend.robot import MotionRefused, RobotBusy, RobotError, UnknownObject
+
+log = logging.getLogger(__name__)
+
+
+class InvalidRequest(ValueError):
+    """The request is well-formed but asks for something that cannot be done (422)."""
+
+
+class Conflict(Exception):
+    """The request conflicts with the current state, e.g. a name already taken (409)."""
+
+
+class NotSupported(Exception):
+    """The connected robot backend cannot do this, e.g. scene edits on real hardware (501)."""
+
+
+def _detail(status: int, message: str) -> JSONResponse:
+    return JSONResponse(status_code=status, content={"detail": message})
+
+
+def describe_validation_errors(errors: list[dict[str, Any]]) -> str:
+    """One line per error naming the offending field, e.g. ``body.dx: Input should be a finite
+    number``."""
+    lines = []
+    for error in errors:
+        where = ".".join(str(part) for part in error.get("loc", ()))
+        lines.append(f"{where}: {error.get('msg', 'invalid')}" if where else error.get("msg", "invalid"))
+    return "; ".join(lines)
+
+
+def _json_safe_errors(errors: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    # The offending input may be NaN or infinity, which JSON cannot carry; drop it.
+    return [
+        {"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", "")}
+        for e in errors
+    ]
+
+
+def install_exception_handlers(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = list(exc.errors())
+        return JSONResponse(
+            status_code=422,
+            content={"detail": describe_validation_errors(errors), "errors": _json_safe_errors(errors)},
+        )
+
+    @app.exception_handler(MotionRefused)
+    @app.exception_handler(InvalidRequest)
+    async def _invalid(_: Request, exc: Exception) -> JSONResponse:
+        return _detail(422, str(exc))
+
+    @app.exception_handler(UnknownObject)
+    async def _unknown(_: Request, exc: UnknownObject) -> JSONResponse:
+        return _detail(404, str(exc))
+
+    @app.exception_handler(RobotBusy)
+    @app.exception_handler(Conflict)
+    async def _conflict(_: Request, exc: Exception) -> JSONResponse:
+        return _detail(409, str(exc))
+
+    @app.exception_handler(NotSupported)
+    async def _not_supported(_: Request, exc: NotSupported) -> JSONResponse:
+        return _detail(501, str(exc))
+
+    @app.exception_handler(RobotError)
+    async def _robot_unavailable(_: Request, exc: RobotError) -> JSONResponse:
+        log.warning("robot error: %s", exc)
+        return _detail(503, f"robot unavailable: {exc}")
+
+    @app.exception_handler(TimeoutError)
+    async def _timeout(_: Request, exc: TimeoutError) -> JSONResponse:
+        log.warning("robot did not answer in time: %r", exc)
+        return _detail(503, "the robot did not answer in time")

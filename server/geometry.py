@@ -1,0 +1,49 @@
+"""Small quaternion helpers (x, y, z, w order, as everywhere in the project)."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+Quaternion = tuple[float, float, float, float]
+
+
+def quaternion_multiply(a: Sequence[float], b: Sequence[float]) -> Quaternion:
+    """The rotation ``a`` applied after ``b`` (Hamilton product ``a * b``)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def quaternion_about_z(angle: float) -> Quaternion:
+    return (0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2))
+
+
+def rotation_matrix(q: Sequence[float]) -> np.ndarray:
+    x, y, z, w = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def roll_pitch_yaw(q: Sequence[float]) -> tuple[float, float, float]:
+    """Fixed-axis x-y-z angles (roll about x, then pitch about y, then yaw about z), as
+    pybullet's ``getEulerFromQuaternion`` reports them."""
+    m = rotation_matrix(q)
+    pitch = math.asin(max(-1.0, min(1.0, -m[2, 0])))
+    if abs(m[2, 0]) < 1 - 1e-9:
+        roll = math.atan2(m[2, 1], m[2, 2])
+        yaw = math.atan2(m[1, 0], m[0, 0])
+    else:  # gimbal lock: put all of the rotation into yaw
+        roll = 0.0
+        yaw = math.atan2(-m[0, 1], m[1, 1])
+    return roll, pitch, yaw

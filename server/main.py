@@ -1,0 +1,85 @@
+"""The FastAPI application.
+
+Usage::
+
+    app = create_app()                      # settings from the environment, a new SimPanda
+    app = create_app(settings, robot=sim)   # e.g. tests: a robot that is already connected
+
+The robot is connected in the lifespan, not at import or in ``create_app`` (which raises
+``ValueError`` for settings that cannot make a robot, such as an unknown scene preset). A robot
+passed in stays connected at shutdown (its owner disconnects it); one the app created is
+disconnected.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+from typing import AsyncIterator
+
+import anyio
+from fastapi import FastAPI
+
+from server.api.routes import api_router
+from server.core.config import Settings
+from server.errors import install_exception_handlers
+from server.services.robot import RobotService, build_sim_robot
+from server.services.scene import SceneService
+from sim_backend.robot import Robot
+
+log = logging.getLogger(__name__)
+
+
+def _warm_up_renderer(robot: Robot) -> threading.Thread | None:
+    """Start the camera's render process in the background, so that the first frame a user asks
+    for does not wait seconds for it (nothing is rendered until someone asks)."""
+    start = getattr(robot, "start_renderer", None)
+    if start is None:
+        return None
+
+    def run() -> None:
+        try:
+            start()
+        except Exception as exc:  # noqa: BLE001 - frame requests will report it again
+            log.warning("the camera renderer did not start: %s", exc)
+
+    thread = threading.Thread(target=run, name="cobot-renderer-start", daemon=True)
+    thread.start()
+    return thread
+
+
+def create_app(settings: Settings | None = None, robot: Robot | None = None) -> FastAPI:
+    settings = settings or Settings()
+    owned = robot is None
+    active = build_sim_robot(settings) if robot is None else robot  # not connected yet
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        log.info("connecting the robot")
+        await anyio.to_thread.run_sync(active.connect)
+        service = RobotService(active, camera_fps=settings.camera_fps)
+        app.state.robot_service = service
+        app.state.scene_service = SceneService(active)
+        warm_up = _warm_up_renderer(active) if owned else None
+        log.info("robot ready")
+        try:
+            yield
+        finally:
+            await anyio.to_thread.run_sync(service.close)
+            if warm_up is not None:  # a renderer started after disconnect would be orphaned
+                await anyio.to_thread.run_sync(warm_up.join, 30.0)
+            if owned:
+                await anyio.to_thread.run_sync(active.disconnect)
+            log.info("robot service shut down")
+
+    app = FastAPI(
+        title="Cobot Demonstrator",
+        summary="Program a Franka Panda by demonstration and replay it with learned grasps.",
+        version="0.1.0",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    install_exception_handlers(app)
+    app.include_router(api_router)
+    return app

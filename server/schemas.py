@@ -1,0 +1,247 @@
+"""Request and response bodies of the REST API.
+
+Every float of a request must be finite: NaN or infinity is rejected with a 422 that names the
+field. Unknown fields are rejected too, so that a typo (``d_x``) never turns into a silent no-op.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, field_validator, model_validator
+
+from server.geometry import roll_pitch_yaw
+from sim_backend.kinematics import FINGER_MAX
+from sim_backend.robot import GripperResult, Pose, RobotState
+from sim_backend.scene import ObjectInfo, ObjectSpec
+
+Vector3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+Quaternion = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4,
+                                                 description="unit quaternion (x, y, z, w)")]
+Range = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2, description="[low, high]")]
+Speed = Annotated[FiniteFloat, Field(gt=0.0, le=1.0,
+                                     description="in (0, 1]: 1 is the robot's full speed")]
+MAX_JOG_STEP = 0.1  # metres per axis
+MAX_JOG_YAW = 0.5  # radians
+MAX_GRIPPER_WIDTH = 2 * FINGER_MAX
+
+
+class RequestModel(BaseModel):
+    model_config = ConfigDict(allow_inf_nan=False, extra="forbid")
+
+
+def _check_quaternion(value: list[float] | None) -> list[float] | None:
+    if value is not None and math.sqrt(sum(v * v for v in value)) < 1e-6:
+        raise ValueError("quaternion must not be zero")
+    return value
+
+
+def _check_range(value: list[float] | None) -> list[float] | None:
+    if value is not None and value[0] > value[1]:
+        raise ValueError(f"range must be [low, high] with low <= high, got {value}")
+    return value
+
+
+def _plain(value: Any) -> Any:
+    """Motion details with numpy scalars and arrays turned into JSON types."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return value
+
+
+# -- robot ----------------------------------------------------------------------------------
+
+
+class MotionRequest(RequestModel):
+    wait: bool | None = Field(
+        None, description="false: answer 202 as soon as the motion runs (also a query parameter)"
+    )
+
+
+class SpeedMotionRequest(MotionRequest):
+    speed: Speed = 1.0
+
+
+class JogRequest(SpeedMotionRequest):
+    """A small relative Cartesian move from the current end-effector pose."""
+
+    dx: FiniteFloat = Field(0.0, ge=-MAX_JOG_STEP, le=MAX_JOG_STEP, description="metres")
+    dy: FiniteFloat = Field(0.0, ge=-MAX_JOG_STEP, le=MAX_JOG_STEP, description="metres")
+    dz: FiniteFloat = Field(0.0, ge=-MAX_JOG_STEP, le=MAX_JOG_STEP, description="metres")
+    dyaw: FiniteFloat = Field(0.0, ge=-MAX_JOG_YAW, le=MAX_JOG_YAW, description="radians")
+    frame: Literal["base", "tool"] = Field(
+        "base",
+        description="base: translate in the base frame, rotate about the vertical axis; "
+                    "tool: translate in the end-effector frame, rotate about the approach axis",
+    )
+
+
+class MoveJointsRequest(SpeedMotionRequest):
+    positions: Annotated[list[FiniteFloat], Field(min_length=7, max_length=7, description="radians")]
+
+
+class MovePoseRequest(SpeedMotionRequest):
+    position: Vector3
+    orientation: Quaternion | None = Field(None, description="default: keep the current one")
+
+    _unit = field_validator("orientation")(_check_quaternion)
+
+
+class HomeRequest(SpeedMotionRequest):
+    pass
+
+
+class GripperRequest(MotionRequest):
+    action: Literal["open", "close"]
+    width: FiniteFloat | None = Field(None, ge=0.0, le=MAX_GRIPPER_WIDTH,
+                                      description="opening width in metres (open only; default fully open)")
+
+    @model_validator(mode="after")
+    def _width_only_when_opening(self) -> "GripperRequest":
+        if self.action == "close" and self.width is not None:
+            raise ValueError("width is only used with action 'open'")
+        return self
+
+
+class PoseOut(BaseModel):
+    position: list[float]
+    orientation: list[float] = Field(description="quaternion (x, y, z, w)")
+    rpy: list[float] = Field(description="roll, pitch, yaw (fixed x-y-z axes), radians")
+
+    @classmethod
+    def from_pose(cls, pose: Pose) -> "PoseOut":
+        return cls(position=list(pose.position), orientation=list(pose.orientation),
+                   rpy=list(roll_pitch_yaw(pose.orientation)))
+
+
+class RobotStateOut(BaseModel):
+    joint_positions: list[float]
+    gripper_width: float
+    ee_pose: PoseOut
+    holding_object: str | None
+    moving: bool
+    time: float = Field(description="robot clock (simulated time), seconds")
+
+    @classmethod
+    def from_state(cls, state: RobotState) -> "RobotStateOut":
+        return cls(joint_positions=list(state.joint_positions), gripper_width=state.gripper_width,
+                   ee_pose=PoseOut.from_pose(state.ee_pose), holding_object=state.holding_object,
+                   moving=state.moving, time=state.time)
+
+
+class MotionOut(BaseModel):
+    motion_id: int
+    kind: str
+    status: Literal["running", "completed", "stopped", "timeout", "refused", "failed"]
+    duration: float | None = Field(None, description="robot-clock seconds the motion took")
+    details: dict[str, Any] = {}
+    error: str | None = None
+    width: float | None = Field(None, description="gripper motions: final width")
+    holding_object: str | None = None
+    state: RobotStateOut | None = Field(None, description="robot state when this answer was made")
+
+    @classmethod
+    def from_record(cls, record: Any, state: RobotState | None = None) -> "MotionOut":
+        """``record`` is a :class:`server.services.robot.MotionRecord`."""
+        result, error = record.result, record.error
+        out = cls(motion_id=record.motion_id, kind=record.kind, status=record.status,
+                  error=str(error) if error is not None else None,
+                  state=RobotStateOut.from_state(state) if state is not None else None)
+        if result is not None:
+            out.duration = float(result.duration)
+            out.details = _plain(result.details)
+            if isinstance(result, GripperResult):
+                out.width, out.holding_object = float(result.width), result.holding_object
+        return out
+
+
+class StopOut(BaseModel):
+    stopped_motion: int | None = Field(None, description="id of the motion that was interrupted")
+    state: RobotStateOut
+
+
+class HealthOut(BaseModel):
+    status: Literal["ok", "degraded"]
+    robot_connected: bool
+    sim_time: float | None
+    renderer: str | None = Field(None, description="camera renderer in use (null until first frame)")
+    realtime: bool | None = None
+
+
+# -- scene ----------------------------------------------------------------------------------
+
+
+class SceneObjectOut(BaseModel):
+    name: str
+    kind: str
+    description: str
+    position: list[float] = Field(description="URDF base frame position")
+    orientation: list[float]
+    yaw: float
+    center: list[float] = Field(description="centre of the geometry's bounding box")
+    size: list[float] = Field(description="extent along the object's own axes, metres")
+    aabb_min: list[float]
+    aabb_max: list[float]
+
+    @classmethod
+    def from_info(cls, info: ObjectInfo) -> "SceneObjectOut":
+        return cls(name=info.name, kind=info.kind, description=info.description,
+                   position=list(info.pose.position), orientation=list(info.pose.orientation),
+                   yaw=info.yaw, center=list(info.center), size=list(info.size),
+                   aabb_min=list(info.aabb_min), aabb_max=list(info.aabb_max))
+
+
+class LibraryEntryOut(BaseModel):
+    name: str
+    description: str
+    urdf: str
+    scale: float
+
+    @classmethod
+    def from_spec(cls, spec: ObjectSpec) -> "LibraryEntryOut":
+        return cls(name=spec.name, description=spec.description, urdf=spec.urdf, scale=spec.scale)
+
+
+class LibraryOut(BaseModel):
+    objects: list[LibraryEntryOut]
+    presets: list[str]
+
+
+class AddObjectRequest(RequestModel):
+    kind: str = Field(min_length=1, description="library name, or path to a .urdf file")
+    name: str | None = Field(None, min_length=1, max_length=64)
+    position: Annotated[list[FiniteFloat], Field(min_length=2, max_length=3)] | None = Field(
+        None, description="[x, y] (resting on the table) or [x, y, z]; default a random free spot")
+    yaw: FiniteFloat = 0.0
+
+
+class ObjectPoseRequest(RequestModel):
+    position: Annotated[list[FiniteFloat], Field(min_length=2, max_length=3)]
+    yaw: FiniteFloat | None = None
+    orientation: Quaternion | None = None
+
+    _unit = field_validator("orientation")(_check_quaternion)
+
+    @model_validator(mode="after")
+    def _yaw_or_orientation(self) -> "ObjectPoseRequest":
+        if self.yaw is not None and self.orientation is not None:
+            raise ValueError("give either yaw or orientation, not both")
+        return self
+
+
+class RandomizeRequest(RequestModel):
+    x_range: Range | None = None
+    y_range: Range | None = None
+    yaw_range: Range | None = None
+    seed: int | None = Field(None, ge=0)
+
+    _ordered = field_validator("x_range", "y_range", "yaw_range")(_check_range)
+
+
+class ResetSceneRequest(RequestModel):
+    preset: str = "default"

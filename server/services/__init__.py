@@ -1,0 +1,1 @@
+"""Long-lived objects behind the API routes: the robot service and its camera stream."""

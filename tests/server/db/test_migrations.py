@@ -1,0 +1,45 @@
+"""The migrations build exactly the schema the models describe, on SQLite and PostgreSQL."""
+
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from sqlalchemy import inspect
+
+from server.db.engine import make_engine
+from server.db.migrate import current_revision, head_revision, upgrade
+from server.db.models import Base
+
+
+def test_upgrade_to_head_matches_the_models(database_url):
+    upgrade(database_url)
+    engine = make_engine(database_url)
+    try:
+        assert current_revision(engine) == head_revision(database_url)
+        with engine.connect() as connection:
+            context = MigrationContext.configure(connection, opts={"compare_type": True})
+            differences = compare_metadata(context, Base.metadata)
+        assert differences == []
+        tables = set(inspect(engine).get_table_names())
+        assert {"demonstrations", "steps", "frames", "examples"} <= tables
+    finally:
+        engine.dispose()
+
+
+def test_upgrade_is_idempotent(sqlite_url):
+    upgrade(sqlite_url)
+    upgrade(sqlite_url)
+    engine = make_engine(sqlite_url)
+    try:
+        assert current_revision(engine) == head_revision(sqlite_url)
+    finally:
+        engine.dispose()
+
+
+def test_sqlite_runs_in_wal_mode_with_foreign_keys(sqlite_url):
+    upgrade(sqlite_url)
+    engine = make_engine(sqlite_url)
+    try:
+        with engine.connect() as connection:
+            assert connection.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+            assert connection.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
+    finally:
+        engine.dispose()

@@ -1,0 +1,51 @@
+"""Settings: defaults, COBOT_* environment variables, validation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from pydantic import ValidationError
+
+from server.core.config import Settings
+
+
+@pytest.fixture(autouse=True)
+def clean_environment(monkeypatch):
+    for name in ("HOST", "PORT", "DATA_DIR", "DATABASE_URL", "CAMERA_FPS", "REALTIME", "API_TOKEN"):
+        monkeypatch.delenv(f"COBOT_{name}", raising=False)
+
+
+def test_defaults_listen_on_loopback_with_sqlite_in_the_data_dir():
+    settings = Settings()
+    assert (settings.host, settings.port, settings.camera_fps) == ("127.0.0.1", 8000, 15)
+    assert (settings.camera_width, settings.camera_height) == (640, 480)
+    assert settings.realtime is True and settings.api_token is None and settings.redis_url is None
+    assert settings.data_dir == Path("~/.cobot").expanduser()
+    assert settings.database_url == f"sqlite:///{settings.data_dir / 'cobot.db'}"
+
+
+def test_environment_variables_with_the_cobot_prefix_override_defaults(monkeypatch, tmp_path):
+    monkeypatch.setenv("COBOT_PORT", "9123")
+    monkeypatch.setenv("COBOT_REALTIME", "false")
+    monkeypatch.setenv("COBOT_DATA_DIR", str(tmp_path))
+    settings = Settings()
+    assert settings.port == 9123 and settings.realtime is False
+    assert settings.database_url == f"sqlite:///{tmp_path / 'cobot.db'}"
+
+
+def test_an_explicit_database_url_is_kept(monkeypatch):
+    monkeypatch.setenv("COBOT_DATABASE_URL", "postgresql+psycopg://cobot@db/cobot")
+    assert Settings().database_url == "postgresql+psycopg://cobot@db/cobot"
+
+
+@pytest.mark.parametrize("field, value", [("camera_fps", 0), ("camera_fps", 61), ("port", 0),
+                                          ("camera_width", 10), ("camera_height", 5000),
+                                          ("renderer", "opengl"), ("scene_preset", "")])
+def test_invalid_values_are_rejected(field, value):
+    with pytest.raises(ValidationError, match=field):
+        Settings(**{field: value})
+
+
+def test_token_is_not_shown_in_the_repr():
+    assert "s3cret" not in repr(Settings(api_token="s3cret"))
