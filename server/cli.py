@@ -5,6 +5,8 @@ Usage::
     cobot serve                       # API on 127.0.0.1:8000, simulated Panda in real time
     cobot serve --port 9000 --log-level debug
     COBOT_API_TOKEN=... cobot serve --host 0.0.0.0
+    cobot db upgrade                  # migrate COBOT_DATABASE_URL to the latest schema
+    cobot db current                  # which schema revision the database is at
     cobot bench sim --help            # simulator benchmarks (options belong to the benchmark)
 """
 
@@ -66,6 +68,25 @@ def serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def database_command(args: argparse.Namespace) -> int:
+    from server.core.config import Settings
+    from server.db.engine import make_engine
+    from server.db.migrate import current_revision, head_revision, upgrade
+
+    url = Settings().database_url
+    if args.db_command == "upgrade":
+        upgrade(url)
+    engine = make_engine(url)
+    try:
+        current, head = current_revision(engine), head_revision(url)
+    finally:
+        engine.dispose()
+    print(f"database: {engine.url.render_as_string(hide_password=True)}")
+    print(f"current revision: {current or 'none (empty database)'}")
+    print(f"latest revision:  {head}")
+    return 0
+
+
 def bench_sim(argv: Sequence[str]) -> int:
     try:
         module = importlib.import_module("server.bench.sim")
@@ -91,6 +112,11 @@ def build_parser() -> argparse.ArgumentParser:
     serve_parser.add_argument("--port", type=int, help="port to listen on (default: COBOT_PORT or 8000)")
     serve_parser.add_argument("--log-level", choices=LOG_LEVELS, default="info")
 
+    db_parser = commands.add_parser("db", help="database schema: upgrade, current revision")
+    db_commands = db_parser.add_subparsers(dest="db_command", required=True, metavar="ACTION")
+    db_commands.add_parser("upgrade", help="migrate the database (COBOT_DATABASE_URL) to the latest schema")
+    db_commands.add_parser("current", help="print the database's schema revision and the latest one")
+
     bench_parser = commands.add_parser("bench", help="benchmarks")
     benches = bench_parser.add_subparsers(dest="bench", required=True, metavar="BENCH")
     # Options after "sim" belong to the benchmark itself, which parses them.
@@ -108,6 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command == "serve":
         return serve(args)
+    if args.command == "db":
+        return database_command(args)
     parser.error(f"unknown command {args.command!r}")
     return 2
 

@@ -4,7 +4,7 @@
 |-----------------------------------------|--------|
 | request validation (pydantic)           | 422    |
 | ``MotionRefused``, ``InvalidRequest``   | 422    |
-| ``UnknownObject``                       | 404    |
+| ``UnknownObject``, ``NotFound``         | 404    |
 | ``RobotBusy``, ``Conflict``             | 409    |
 | ``NotSupported``                        | 501    |
 | other ``RobotError``, ``TimeoutError``  | 503    |
@@ -26,6 +26,10 @@ log = logging.getLogger(__name__)
 
 class InvalidRequest(ValueError):
     """The request is well-formed but asks for something that cannot be done (422)."""
+
+
+class NotFound(LookupError):
+    """An id or name that does not exist (404)."""
 
 
 class Conflict(Exception):
@@ -73,8 +77,9 @@ def install_exception_handlers(app: FastAPI) -> None:
         return _detail(422, str(exc))
 
     @app.exception_handler(UnknownObject)
-    async def _unknown(_: Request, exc: UnknownObject) -> JSONResponse:
-        return _detail(404, str(exc))
+    @app.exception_handler(NotFound)
+    async def _unknown(_: Request, exc: Exception) -> JSONResponse:
+        return _detail(404, str(exc.args[0]) if exc.args else "not found")
 
     @app.exception_handler(RobotBusy)
     @app.exception_handler(Conflict)

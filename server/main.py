@@ -5,7 +5,7 @@ Usage::
     app = create_app()                      # settings from the environment, a new SimPanda
     app = create_app(settings, robot=sim)   # e.g. tests: a robot that is already connected
 
-The robot is connected in the lifespan, not at import or in ``create_app`` (which raises
+The database is migrated to the latest schema and the robot connected in the lifespan, not at import or in ``create_app`` (which raises
 ``ValueError`` for settings that cannot make a robot, such as an unknown scene preset). A robot
 passed in stays connected at shutdown (its owner disconnects it); one the app created is
 disconnected.
@@ -23,6 +23,7 @@ from fastapi import FastAPI
 
 from server.api.routes import api_router
 from server.core.config import Settings
+from server.db.database import Database
 from server.errors import install_exception_handlers
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
@@ -56,6 +57,9 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        log.info("opening the database (migrating to the latest schema)")
+        database = await anyio.to_thread.run_sync(Database.open, settings.database_url)
+        app.state.database = database
         log.info("connecting the robot")
         await anyio.to_thread.run_sync(active.connect)
         service = RobotService(active, camera_fps=settings.camera_fps)
@@ -71,6 +75,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
                 await anyio.to_thread.run_sync(warm_up.join, 30.0)
             if owned:
                 await anyio.to_thread.run_sync(active.disconnect)
+            database.dispose()
             log.info("robot service shut down")
 
     app = FastAPI(

@@ -382,9 +382,10 @@ class SimPanda(Robot):
         next_wall = time.perf_counter()
         while self._running.is_set():
             self._drain_commands()
-            if not self.config.realtime:
-                # Let other threads in: without a sleep the GIL rarely changes hands while the
-                # loop runs flat out, and callers wait up to a second for their answer.
+            if not self.config.realtime and self._steps % 4 == 0:
+                # Running flat out, this loop takes the GIL straight back after each release:
+                # other threads (callers queueing a command, or reading their answer) would wait
+                # up to a second. A sleep every few steps lets them in.
                 time.sleep(0)
             if self._stop_requested.is_set():
                 self._halt()
@@ -423,12 +424,15 @@ class SimPanda(Robot):
         if self._steps % 2 == 0:
             self._path.append((self._sim_time, self._ee_link_state()[0]))
 
-    def _drain_commands(self) -> None:
+    def _drain_commands(self) -> int:
+        """Run the queued commands; returns how many were run."""
+        served = 0
         while True:
             try:
                 fn, future = self._commands.get_nowait()
             except queue.Empty:
-                return
+                return served
+            served += 1
             if not future.set_running_or_notify_cancel():
                 continue
             try:

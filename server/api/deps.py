@@ -2,17 +2,29 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Iterator
 
 from fastapi import Depends, Query, Request
+from sqlalchemy.orm import Session
 
 from server.core.config import Settings
+from server.db.database import Database
 from server.services.robot import RobotService
 from server.services.scene import SceneService
 
 
 def get_settings(request: Request) -> Settings:
     return request.app.state.settings
+
+
+def get_database(request: Request) -> Database:
+    return request.app.state.database
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    """A session per request; services open their own transactions (``session.begin()``)."""
+    with request.app.state.database.session() as session:
+        yield session
 
 
 def get_robot_service(request: Request) -> RobotService:
@@ -30,6 +42,8 @@ def wait_query(
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+DatabaseDep = Annotated[Database, Depends(get_database)]
+SessionDep = Annotated[Session, Depends(get_session)]
 RobotServiceDep = Annotated[RobotService, Depends(get_robot_service)]
 SceneServiceDep = Annotated[SceneService, Depends(get_scene_service)]
 WaitQuery = Annotated[bool | None, Depends(wait_query)]

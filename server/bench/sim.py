@@ -10,7 +10,8 @@ Measures, on this machine:
 1. render: wall time of one wrist-camera frame (render process round trip, RGB only) at 640x480
    and at 320x240 while the physics runs in real time: median and 90th percentile of ``--frames``.
 2. physics: physics steps per second in benchmark mode (as fast as possible), with the robot
-   holding still and with the robot moving back and forth, as medians of 1-second windows.
+   holding still and with the robot making joint moves back and forth (three objects resting on
+   the table), as medians of 1-second windows.
 3. stream: the camera streamed (render + JPEG encode, as the MJPEG endpoint does) at
    ``--fps`` for ``--stream-seconds`` while the robot moves back and forth in real time: achieved
    frame rate and real-time factor (simulated seconds per wall second), medians of 1-second
@@ -60,10 +61,13 @@ def percentile(values: list[float], q: float) -> float:
 
 
 class Sweeper:
-    """Moves the robot back and forth between two poses in a thread until stopped."""
+    """Moves the robot back and forth in a thread until stopped: straight Cartesian lines
+    between two poses (IK planned for each), or ``joint=True``: joint moves between the two
+    configurations (no planning, so the physics has the CPU to itself)."""
 
-    def __init__(self, robot: SimPanda) -> None:
+    def __init__(self, robot: SimPanda, joint: bool = False) -> None:
         self.robot = robot
+        self.joint_targets = [robot.plan_cartesian(pose)[0][-1] for pose in SWEEP] if joint else None
         self.done = threading.Event()
         self.moves = 0
         self.thread = threading.Thread(target=self._run, name="bench-sweep", daemon=True)
@@ -72,7 +76,10 @@ class Sweeper:
         i = 0
         while not self.done.is_set():
             try:
-                self.robot.move_to_pose(SWEEP[i % 2])
+                if self.joint_targets is not None:
+                    self.robot.move_to_joints(self.joint_targets[i % 2])
+                else:
+                    self.robot.move_to_pose(SWEEP[i % 2])
             except RobotError:
                 if self.done.is_set():
                     return
@@ -128,7 +135,7 @@ def bench_physics(seconds: float) -> dict:
     with SimPanda(SimPandaConfig(realtime=False, scene_preset="default")) as robot:
         steps = lambda: (float(robot.stats()["steps"]),)  # noqa: E731
         idle = [r[0] for r in windows(seconds, steps, "physics, holding")]
-        with Sweeper(robot) as sweeper:
+        with Sweeper(robot, joint=True) as sweeper:
             moving = [r[0] for r in windows(seconds, steps, "physics, moving")]
         return {
             "holding_steps_per_s": statistics.median(idle),
