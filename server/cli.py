@@ -8,6 +8,7 @@ Usage::
     cobot db upgrade                  # migrate COBOT_DATABASE_URL to the latest schema
     cobot db current                  # which schema revision the database is at
     cobot bench sim --help            # simulator benchmarks (options belong to the benchmark)
+    cobot bench api                   # dataset store API latency
 """
 
 from __future__ import annotations
@@ -87,15 +88,15 @@ def database_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def bench_sim(argv: Sequence[str]) -> int:
-    try:
-        module = importlib.import_module("server.bench.sim")
-    except ModuleNotFoundError as exc:
-        if exc.name != "server.bench.sim":
-            raise
-        print("cobot bench sim: the simulator benchmark (server.bench.sim) is not available yet",
-              file=sys.stderr)
-        return 2
+BENCHMARKS = {
+    "sim": "simulator: camera render time, physics rate, real time while streaming",
+    "api": "dataset store API: record a step, list demonstrations, fetch a thumbnail",
+}
+
+
+def run_benchmark(name: str, argv: Sequence[str]) -> int:
+    """Each benchmark is the module ``server.bench.<name>`` with a ``run(argv)`` function."""
+    module = importlib.import_module(f"server.bench.{name}")
     return int(module.run(list(argv)) or 0)
 
 
@@ -119,8 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench_parser = commands.add_parser("bench", help="benchmarks")
     benches = bench_parser.add_subparsers(dest="bench", required=True, metavar="BENCH")
-    # Options after "sim" belong to the benchmark itself, which parses them.
-    benches.add_parser("sim", help="simulator benchmarks (see `cobot bench sim --help`)", add_help=False)
+    # Options after the benchmark's name belong to the benchmark itself, which parses them.
+    for name, summary in BENCHMARKS.items():
+        benches.add_parser(name, help=f"{summary} (see `cobot bench {name} --help`)", add_help=False)
     return parser
 
 
@@ -128,8 +130,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
-    if args.command == "bench" and args.bench == "sim":
-        return bench_sim(argv[argv.index("sim") + 1:])
+    if args.command == "bench":
+        return run_benchmark(args.bench, argv[argv.index(args.bench) + 1:])
     if extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command == "serve":

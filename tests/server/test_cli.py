@@ -60,13 +60,26 @@ def test_unknown_options_are_an_error(capsys):
     assert exit_info.value.code == 2 and "--bogus" in capsys.readouterr().err
 
 
-def test_bench_sim_hands_its_arguments_to_the_benchmark_module(monkeypatch):
+@pytest.mark.parametrize("name", list(cli.BENCHMARKS))
+def test_bench_hands_its_arguments_to_the_benchmark_module(monkeypatch, name):
     received = []
-    fake = types.ModuleType("server.bench.sim")
+    fake = types.ModuleType(f"server.bench.{name}")
     fake.run = lambda argv: received.append(argv) or 7
-    monkeypatch.setitem(sys.modules, "server.bench.sim", fake)
-    assert cli.main(["bench", "sim", "--trials", "3", "--help"]) == 7
+    monkeypatch.setitem(sys.modules, f"server.bench.{name}", fake)
+    assert cli.main(["bench", name, "--trials", "3", "--help"]) == 7
     assert received == [["--trials", "3", "--help"]]
+
+
+def test_db_upgrade_then_current_reports_the_latest_revision(monkeypatch, tmp_path, capsys):
+    from server.db.migrate import head_revision
+
+    url = f"sqlite:///{tmp_path / 'cli.db'}"
+    monkeypatch.setenv("COBOT_DATABASE_URL", url)
+    assert cli.main(["db", "current"]) == 0
+    assert "none (empty database)" in capsys.readouterr().out
+    assert cli.main(["db", "upgrade"]) == 0
+    out = capsys.readouterr().out
+    assert f"current revision: {head_revision(url)}" in out
 
 
 @pytest.mark.parametrize("host, loopback", [("127.0.0.1", True), ("localhost", True), ("::1", True),
