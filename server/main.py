@@ -13,6 +13,7 @@ disconnected.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import threading
@@ -25,6 +26,8 @@ from server.api.routes import api_router
 from server.core.config import Settings
 from server.db.database import Database
 from server.errors import install_exception_handlers
+from server.schemas import RobotStateOut
+from server.services.events import EventBus, publish_robot_state
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
 from sim_backend.robot import Robot
@@ -66,10 +69,15 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         app.state.robot_service = service
         app.state.scene_service = SceneService(active)
         warm_up = _warm_up_renderer(active) if owned else None
+        state_task = asyncio.create_task(publish_robot_state(
+            app.state.events,
+            lambda: RobotStateOut.from_state(service.state()).model_dump(mode="json"),
+            settings.events_state_hz))
         log.info("robot ready")
         try:
             yield
         finally:
+            state_task.cancel()
             await anyio.to_thread.run_sync(service.close)
             if warm_up is not None:  # a renderer started after disconnect would be orphaned
                 await anyio.to_thread.run_sync(warm_up.join, 30.0)
@@ -85,6 +93,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         lifespan=lifespan,
     )
     app.state.settings = settings
+    app.state.events = EventBus()
     install_exception_handlers(app)
     app.include_router(api_router)
     return app

@@ -31,6 +31,8 @@ class Settings(BaseSettings):
     camera_height: int = Field(480, ge=48, le=1080)
     camera_fps: int = Field(15, ge=1, le=60)
     """Upper bound on how often the wrist camera is rendered for streams."""
+    events_state_hz: float = Field(20.0, ge=1.0, le=100.0)
+    """How often the events WebSocket sends the robot state."""
     realtime: bool = True
     """Run the simulation at wall-clock rate (false: as fast as the CPU allows)."""
     renderer: Literal["auto", "egl", "tiny"] = "auto"
