@@ -162,6 +162,7 @@ class MotionOut(BaseModel):
 
 class StopOut(BaseModel):
     stopped_motion: int | None = Field(None, description="id of the motion that was interrupted")
+    estop_engaged: bool = Field(False, description="motion is refused until the e-stop is cleared")
     state: RobotStateOut
 
 

@@ -19,10 +19,11 @@ from typing import Callable, Sequence
 import numpy as np
 
 from server.core.config import Settings
+from server.errors import Conflict
 from server.geometry import quaternion_about_z, quaternion_multiply, rotation_matrix
 from server.services.camera import CameraStream
 from sim_backend.camera import WristCameraSpec
-from sim_backend.kinematics import READY_POSE
+from sim_backend.kinematics import READY_POSE, PandaKinematics, Workspace
 from sim_backend.robot import (
     GripperResult,
     MotionRefused,
@@ -37,10 +38,17 @@ from sim_backend.sim_panda import SimPanda, SimPandaConfig
 
 log = logging.getLogger(__name__)
 
+
+class EStopEngaged(Conflict):
+    """A motion was asked for while the emergency stop is engaged (409)."""
+
+
 # How long a non-blocking request waits for the motion to be planned and started.
 START_TIMEOUT = 10.0
 # How long stop() waits for the interrupted request to wind down.
 STOP_GRACE = 3.0
+# Joints that moved more than this while a still snapshot was taken mean the robot was not still.
+STILL_TOLERANCE = 1e-3  # radians
 
 
 def build_sim_robot(settings: Settings) -> Robot:
@@ -97,6 +105,7 @@ class RobotService:
         self._lock = threading.Lock()
         self._ids = itertools.count(1)
         self._current: MotionRecord | None = None
+        self._estop = threading.Event()
 
     def close(self) -> None:
         """Stop any motion and the camera stream (the robot itself stays connected)."""
@@ -124,12 +133,64 @@ class RobotService:
         moving = getattr(self.robot, "is_moving", None)
         return bool(moving) if moving is not None else self.robot.get_state().moving
 
+    def _check_idle_locked(self) -> MotionRecord | None:
+        current = self._current
+        if current is not None and not current.done:
+            raise RobotBusy(f"the robot is busy with motion {current.motion_id} ({current.kind}); "
+                            "stop it or wait for it to finish")
+        if self._robot_is_moving():
+            raise RobotBusy("the robot is busy with a motion")
+        return current
+
+    def capture_still(self) -> tuple[RobotState, np.ndarray]:
+        """The robot's state and a wrist-camera image captured after this call, taken while the
+        robot stands still. Raises :class:`RobotBusy` if a motion runs, or one starts before the
+        capture is done, so that a recorded step never pairs one instant's pose with another's
+        image."""
+        with self._lock:
+            before = self._check_idle_locked()
+        state = self.state()
+        rgb = self.camera.frame().rgb
+        after = self.state()
+        moved = float(np.max(np.abs(np.subtract(after.joint_positions, state.joint_positions))))
+        if self._current is not before or state.moving or after.moving or moved > STILL_TOLERANCE:
+            raise RobotBusy("the robot moved while its state and camera frame were captured; "
+                            "capture again when it stands still")
+        return state, rgb
+
+    # -- kinematics ------------------------------------------------------------------------
+    @property
+    def workspace(self) -> Workspace:
+        """The box the end effector must stay in (the backend's own, if it says)."""
+        workspace = getattr(getattr(self.robot, "config", None), "workspace", None)
+        return workspace if isinstance(workspace, Workspace) else Workspace()
+
+    def _solver(self) -> PandaKinematics:
+        with self._kinematics_lock:
+            if self._kinematics is None:  # its own physics client: loaded on first use only
+                self._kinematics = PandaKinematics()
+            return self._kinematics
+
+    def forward_kinematics(self, joint_positions: Sequence[float]) -> Pose:
+        forward = getattr(self.robot, "forward_kinematics", None)
+        if forward is not None:
+            return forward(joint_positions)
+        return self._solver().forward(joint_positions)
+
+    def inverse_kinematics(self, pose: Pose, seed: Sequence[float]) -> np.ndarray:
+        """Joint angles within the limits that put the end effector at ``pose``, near ``seed``;
+        :class:`MotionRefused` if there are none. Nothing moves."""
+        return self._solver().inverse(pose, seed)
+
     # -- running motions -------------------------------------------------------------------
     def run_motion(self, kind: str, motion: Callable[[], MotionResult], wait: bool = True) -> MotionRecord:
         """Run ``motion`` in the worker thread. With ``wait`` return when it has finished;
         without, as soon as the robot moves (or the motion has already finished). Errors that
         refuse the motion (bad target, busy) are raised here in both cases."""
         with self._lock:
+            if self._estop.is_set():
+                raise EStopEngaged("the emergency stop is engaged: clear it (POST /api/robot/estop/clear) "
+                                   "before moving the robot")
             current = self._current
             if current is not None and not current.done:
                 raise RobotBusy(f"the robot is busy with motion {current.motion_id} ({current.kind}); "
@@ -162,6 +223,25 @@ class RobotService:
                 pass
             log.info("motion %d (%s) stopped", running.motion_id, running.kind)
         return running
+
+    @property
+    def estop_engaged(self) -> bool:
+        return self._estop.is_set()
+
+    def estop(self) -> MotionRecord | None:
+        """Emergency stop: halt at once from any state, and refuse every motion until cleared.
+        Takes no lock a running motion could hold."""
+        record = self._current
+        running = record if record is not None and not record.done else None
+        self._estop.set()
+        self.robot.stop()
+        log.warning("emergency stop engaged")
+        self.stop()
+        return running
+
+    def clear_estop(self) -> None:
+        self._estop.clear()
+        log.warning("emergency stop cleared")
 
     # -- motions ---------------------------------------------------------------------------
     def jog(self, translation: Sequence[float], dyaw: float, frame: str, speed: float,

@@ -297,3 +297,21 @@ def test_stop_halts_a_running_motion_and_frees_the_robot(client):
 def test_stop_when_idle_reports_no_motion(client):
     response = client.post("/api/robot/stop")
     assert response.status_code == 200 and response.json()["stopped_motion"] is None
+
+
+def test_estop_halts_a_motion_and_refuses_motion_until_cleared(client, ready_robot):
+    moving = client.post("/api/robot/move/joints", json={
+        "positions": [0.6, -0.4, 0.2, -2.0, 0.1, 1.7, 0.4], "speed": 0.1, "wait": False})
+    assert moving.status_code == 202
+    stopped = client.post("/api/robot/estop")
+    assert stopped.status_code == 200 and stopped.json()["estop_engaged"] is True
+    assert stopped.json()["stopped_motion"] == moving.json()["motion_id"]
+    at = client.get("/api/robot/state").json()["joint_positions"]
+    for request in (("/api/robot/jog", {"dx": 0.01}), ("/api/robot/home", {}),
+                    ("/api/robot/gripper", {"action": "close"})):
+        refused = client.post(request[0], json=request[1])
+        assert refused.status_code == 409 and "emergency stop" in refused.json()["detail"]
+    ready_robot.wait(0.2)
+    assert client.get("/api/robot/state").json()["joint_positions"] == pytest.approx(at, abs=1e-3)
+    assert client.post("/api/robot/estop/clear").json()["estop_engaged"] is False
+    assert client.post("/api/robot/jog", json={"dx": 0.01}).status_code == 200

@@ -91,4 +91,19 @@ def stop(service: RobotServiceDep) -> StopOut:
     """Halt any motion now and hold position. Never refused while the robot moves."""
     interrupted = service.stop()
     return StopOut(stopped_motion=interrupted.motion_id if interrupted else None,
-                   state=RobotStateOut.from_state(service.state()))
+                   estop_engaged=service.estop_engaged, state=RobotStateOut.from_state(service.state()))
+
+
+@router.post("/estop", response_model=StopOut)
+def estop(service: RobotServiceDep) -> StopOut:
+    """Emergency stop: halt at once from any state (a replay included) and refuse every motion
+    until ``POST /api/robot/estop/clear``."""
+    interrupted = service.estop()
+    return StopOut(stopped_motion=interrupted.motion_id if interrupted else None,
+                   estop_engaged=True, state=RobotStateOut.from_state(service.state()))
+
+
+@router.post("/estop/clear", response_model=StopOut)
+def clear_estop(service: RobotServiceDep) -> StopOut:
+    service.clear_estop()
+    return StopOut(estop_engaged=False, state=RobotStateOut.from_state(service.state()))
