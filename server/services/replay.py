@@ -1,0 +1,248 @@
+"""The replay engine: executes a demonstration (all of it, a range, or one step) through the
+controllers, one step at a time, with pause / resume / stop, and reports every step's outcome.
+
+A replay is one motion of the :class:`RobotService`, so nothing else moves the robot while it
+runs (a jog gets 409) and the e-stop halts it like any motion. The controller of each step is
+chosen when that step starts — per-run override > the step's own override (read fresh, so an
+edit during the run counts) > the default for its action.
+"""
+
+from __future__ import annotations
+
+import enum
+import itertools
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from server.controllers import (
+    ControllerRegistry,
+    Outcome,
+    StepContext,
+    StepResult,
+    StepTarget,
+    UnknownController,
+    choose_controller,
+)
+from server.errors import InvalidRequest
+from server.services.events import EventBus
+from server.services.robot import RobotService
+from sim_backend.robot import MotionResult, MotionStatus
+
+log = logging.getLogger(__name__)
+
+
+class ReplayStatus(str, enum.Enum):
+    RUNNING = "running"
+    PAUSED = "paused"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    """A step was refused, failed, or missed its object; the run ends there."""
+    STOPPED = "stopped"
+
+    @property
+    def finished(self) -> bool:
+        return self in (ReplayStatus.SUCCEEDED, ReplayStatus.FAILED, ReplayStatus.STOPPED)
+
+
+@dataclass
+class ReplayPlan:
+    demonstration_id: int | None
+    steps: list[StepTarget]
+    """The whole demonstration, in order."""
+    indices: list[int]
+    """Which steps to run, in order."""
+    speed: float = 1.0
+    overrides: dict[int, str] = field(default_factory=dict)
+    """Controller per step index, for this run only."""
+
+
+@dataclass
+class ReplayRun:
+    run_id: int
+    plan: ReplayPlan
+    status: ReplayStatus = ReplayStatus.RUNNING
+    current_index: int | None = None
+    results: list[dict] = field(default_factory=list)
+    error: str | None = None
+    started_at: float = field(default_factory=time.time)
+    finished_at: float | None = None
+
+    def progress(self) -> dict:
+        return {"run_id": self.run_id, "demonstration_id": self.plan.demonstration_id,
+                "status": self.status.value, "current_step": self.current_index,
+                "done": len(self.results), "total": len(self.plan.indices), "error": self.error}
+
+
+def result_record(index: int, step: StepTarget, result: StepResult) -> dict:
+    return {"index": index, "step_id": step.step_id, "action": step.action,
+            "controller": result.controller, "outcome": result.outcome.value,
+            "duration": result.duration, "holding_object": result.holding_object,
+            "error": result.error, "details": result.details}
+
+
+class ReplayEngine:
+    def __init__(
+        self,
+        robot_service: RobotService,
+        registry: ControllerRegistry,
+        events: EventBus | None = None,
+        step_override: Callable[[StepTarget], str | None] | None = None,
+        on_update: Callable[[ReplayRun], None] | None = None,
+    ) -> None:
+        """``step_override`` reads a step's current controller override (from the database),
+        ``on_update`` persists a run after every change of its status or results."""
+        self.robot_service = robot_service
+        self.registry = registry
+        self.events = events
+        self.step_override = step_override
+        self.on_update = on_update
+        self._ids = itertools.count(1)
+        self._lock = threading.Lock()
+        self._active: ReplayRun | None = None
+        self._pause = threading.Event()
+        self._resume = threading.Event()
+        self._stop = threading.Event()
+
+    @property
+    def active(self) -> ReplayRun | None:
+        return self._active
+
+    # -- control ---------------------------------------------------------------------------
+    def start(self, plan: ReplayPlan, run_id: int | None = None) -> ReplayRun:
+        """Start ``plan`` in the background. Raises InvalidRequest (empty plan, unknown
+        controller, bad speed), RobotBusy or EStopEngaged (409)."""
+        if not plan.indices:
+            raise InvalidRequest("nothing to replay: the demonstration has no steps in that range")
+        if not 0 < plan.speed <= 1:
+            raise InvalidRequest(f"speed must be in (0, 1], got {plan.speed}")
+        for index, name in plan.overrides.items():
+            if not 0 <= index < len(plan.steps):
+                raise InvalidRequest(f"controller override for step {index}, which does not exist")
+            try:
+                self.registry.get(name)
+            except UnknownController as exc:
+                raise InvalidRequest(str(exc)) from None
+        with self._lock:
+            run = ReplayRun(run_id if run_id is not None else next(self._ids), plan)
+            self._pause.clear()
+            self._resume.clear()
+            self._stop.clear()
+            self.robot_service.run_motion("replay", lambda: self._execute(run), wait=False)
+            self._active = run
+        return run
+
+    def pause(self) -> ReplayRun:
+        run = self._require_active()
+        self._pause.set()
+        self._resume.clear()
+        self.robot_service.robot.stop()  # the current step is cancelled and redone on resume
+        return run
+
+    def resume(self) -> ReplayRun:
+        run = self._require_active()
+        if self.robot_service.estop_engaged:
+            raise InvalidRequest("the emergency stop is engaged: clear it before resuming")
+        self._pause.clear()
+        self._resume.set()
+        return run
+
+    def stop(self) -> ReplayRun:
+        run = self._require_active()
+        self._stop.set()
+        self._resume.set()
+        self.robot_service.stop()
+        return run
+
+    def wait(self, timeout: float = 60.0) -> ReplayRun | None:
+        """Wait for the active run to finish (tests, scripts)."""
+        deadline = time.monotonic() + timeout
+        run = self._active
+        while run is not None and not run.status.finished and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return run
+
+    def _require_active(self) -> ReplayRun:
+        run = self._active
+        if run is None or run.status.finished:
+            raise InvalidRequest("no replay is running")
+        return run
+
+    # -- execution (the robot service's motion thread) -------------------------------------
+    def _execute(self, run: ReplayRun) -> MotionResult:
+        started = time.monotonic()
+        self._update(run)
+        try:
+            for index in run.plan.indices:
+                if not self._run_step(run, index):
+                    break
+            else:
+                run.status = ReplayStatus.SUCCEEDED
+        except Exception as exc:  # noqa: BLE001 - a bug must end the run, visibly
+            log.exception("replay %d crashed", run.run_id)
+            run.status, run.error = ReplayStatus.FAILED, f"internal error: {exc!r}"
+        run.current_index = None
+        run.finished_at = time.time()
+        self._update(run)
+        status = MotionStatus.STOPPED if run.status is ReplayStatus.STOPPED else MotionStatus.COMPLETED
+        return MotionResult(status, time.monotonic() - started, {"replay": run.run_id})
+
+    def _run_step(self, run: ReplayRun, index: int) -> bool:
+        """Execute one step (again after each pause); false if the run ends here."""
+        step = run.plan.steps[index]
+        while True:
+            if self._stop.is_set() or self.robot_service.estop_engaged:
+                run.status = ReplayStatus.STOPPED
+                return False
+            if self._pause.is_set():
+                run.status = ReplayStatus.PAUSED
+                self._update(run)
+                self._resume.wait()
+                continue
+            run.status, run.current_index = ReplayStatus.RUNNING, index
+            self._update(run)
+            current = step
+            if self.step_override is not None:  # edited since the run started?
+                current = StepTarget(**{**step.__dict__, "controller": self.step_override(step)})
+            name = choose_controller(current, run.plan.overrides)
+            try:
+                controller = self.registry.get(name)
+            except UnknownController as exc:
+                result = StepResult(Outcome.REFUSED, name, 0.0, error=str(exc))
+            else:
+                cancel = threading.Event()
+                context = StepContext(robot=self.robot_service.robot, step=current, steps=run.plan.steps,
+                                      cancel=cancel, speed=run.plan.speed, emit=self._emitter(run, index))
+                result = controller.execute(context)
+            if result.outcome is Outcome.CANCELLED and self._pause.is_set() and not self._stop.is_set():
+                continue  # paused mid-step: redo it from where the arm is now
+            if result.outcome is Outcome.CANCELLED:
+                run.status = ReplayStatus.STOPPED
+                return False
+            record = result_record(index, step, result)
+            run.results.append(record)
+            self._publish("step_result", {"run_id": run.run_id, **record})
+            if result.outcome is not Outcome.SUCCEEDED:
+                run.status = ReplayStatus.FAILED
+                run.error = f"step {index} ({step.action}) {result.outcome.value}: {result.error}"
+                return False
+            return True
+
+    def _emitter(self, run: ReplayRun, index: int) -> Callable[[dict], None]:
+        def emit(event: dict) -> None:
+            self._publish("controller", {"run_id": run.run_id, "index": index, **event})
+        return emit
+
+    def _update(self, run: ReplayRun) -> None:
+        self._publish("replay_progress", run.progress())
+        if self.on_update is not None:
+            try:
+                self.on_update(run)
+            except Exception:  # noqa: BLE001 - a storage hiccup must not stop the robot mid-step
+                log.exception("could not store the state of replay %d", run.run_id)
+
+    def _publish(self, event_type: str, data: dict) -> None:
+        if self.events is not None:
+            self.events.publish(event_type, data)
