@@ -28,6 +28,9 @@ from server.db.database import Database
 from server.errors import install_exception_handlers
 from server.schemas import RobotStateOut
 from server.services.events import EventBus, publish_robot_state
+from server.controllers import default_registry
+from server.services.replay import ReplayEngine
+from server.services.replays import ReplayService
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
 from sim_backend.robot import Robot
@@ -68,6 +71,8 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         service = RobotService(active, camera_fps=settings.camera_fps)
         app.state.robot_service = service
         app.state.scene_service = SceneService(active)
+        engine = ReplayEngine(service, app.state.controllers, events=app.state.events)
+        app.state.replay_service = ReplayService(database, engine)
         warm_up = _warm_up_renderer(active) if owned else None
         state_task = asyncio.create_task(publish_robot_state(
             app.state.events,
@@ -94,6 +99,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
     )
     app.state.settings = settings
     app.state.events = EventBus()
+    app.state.controllers = default_registry()
     install_exception_handlers(app)
     app.include_router(api_router)
     return app

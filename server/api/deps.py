@@ -27,6 +27,10 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
+def get_replay_service(request: Request):
+    return request.app.state.replay_service
+
+
 def get_robot_service(request: Request) -> RobotService:
     return request.app.state.robot_service
 

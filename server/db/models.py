@@ -119,3 +119,24 @@ class Example(Base):
 
     step: Mapped[Step] = relationship(back_populates="examples")
     frame: Mapped[Frame] = relationship()
+
+
+class ReplayRun(Base):
+    """One replay of a demonstration (or of a range or a single step of it) and how each step
+    went: the controller that ran it, its outcome, duration and details."""
+
+    __tablename__ = "replay_runs"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    demonstration_id: Mapped[int | None] = mapped_column(
+        ForeignKey("demonstrations.id", ondelete="SET NULL"), nullable=True, index=True)
+    status: Mapped[str] = mapped_column(String(16))
+    speed: Mapped[float] = mapped_column(Float)
+    step_indices: Mapped[list[int]] = mapped_column(JSON)
+    controller_overrides: Mapped[dict] = mapped_column(JSON, default=dict)
+    """Step index (as a string key) -> controller name, for this run only."""
+    results: Mapped[list[dict]] = mapped_column(JSON, default=list)
+    current_index: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)

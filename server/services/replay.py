@@ -26,7 +26,7 @@ from server.controllers import (
     UnknownController,
     choose_controller,
 )
-from server.errors import InvalidRequest
+from server.errors import Conflict, InvalidRequest
 from server.services.events import EventBus
 from server.services.robot import RobotService
 from sim_backend.robot import MotionResult, MotionStatus
@@ -144,7 +144,7 @@ class ReplayEngine:
     def resume(self) -> ReplayRun:
         run = self._require_active()
         if self.robot_service.estop_engaged:
-            raise InvalidRequest("the emergency stop is engaged: clear it before resuming")
+            raise Conflict("the emergency stop is engaged: clear it before resuming")
         self._pause.clear()
         self._resume.set()
         return run
@@ -167,7 +167,7 @@ class ReplayEngine:
     def _require_active(self) -> ReplayRun:
         run = self._active
         if run is None or run.status.finished:
-            raise InvalidRequest("no replay is running")
+            raise Conflict("no replay is running")
         return run
 
     # -- execution (the robot service's motion thread) -------------------------------------

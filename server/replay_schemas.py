@@ -1,0 +1,70 @@
+"""Request and response models of the replay API."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from server.db.models import ReplayRun
+
+
+class StrictModel(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class ReplayRequest(StrictModel):
+    first: int | None = Field(None, ge=0, description="first step position (default 0)")
+    last: int | None = Field(None, ge=0, description="last step position, inclusive (default: the last)")
+    speed: float = Field(1.0, gt=0, le=1, description="fraction of the speed limits")
+    controllers: dict[int, str] = Field(default_factory=dict,
+                                        description="step id -> controller, for this run only")
+
+
+class StepReplayRequest(StrictModel):
+    speed: float = Field(1.0, gt=0, le=1)
+    controller: str | None = Field(None, description="controller for this run (default: the step's)")
+
+
+class StepResultOut(BaseModel):
+    index: int
+    step_id: int | None
+    action: str
+    controller: str
+    outcome: str
+    duration: float
+    holding_object: str | None = None
+    error: str | None = None
+    details: dict[str, Any] = {}
+
+
+class ReplayRunOut(BaseModel):
+    id: int
+    demonstration_id: int | None
+    status: str
+    speed: float
+    step_indices: list[int]
+    controller_overrides: dict[str, str]
+    current_index: int | None
+    results: list[StepResultOut]
+    error: str | None
+    created_at: datetime
+    finished_at: datetime | None
+
+    @classmethod
+    def from_row(cls, row: ReplayRun) -> "ReplayRunOut":
+        return cls(id=row.id, demonstration_id=row.demonstration_id, status=row.status, speed=row.speed,
+                   step_indices=row.step_indices, controller_overrides=row.controller_overrides,
+                   current_index=row.current_index, results=row.results, error=row.error,
+                   created_at=row.created_at, finished_at=row.finished_at)
+
+
+class ReplayRunList(BaseModel):
+    items: list[ReplayRunOut]
+    total: int
+
+
+class ControllerOut(BaseModel):
+    name: str
+    description: str

@@ -1,0 +1,144 @@
+"""The replay API: replay a stored demonstration (all, a range, one step) with chosen controllers,
+follow the run, pause/resume/stop it, and read per-step results back."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+from server.db.models import Demonstration, Step
+from sim_backend.robot import Pose
+from sim_backend.sim_panda import top_down_orientation
+
+
+def stored_step(robot, position: int, action: str) -> Step:
+    state = robot.get_state()
+    return Step(position=position, action=action, ee_position=list(state.ee_pose.position),
+                ee_orientation=list(state.ee_pose.orientation),
+                joint_positions=list(state.joint_positions), gripper_width=state.gripper_width)
+
+
+@pytest.fixture
+def demonstration_id(app, ready_robot):
+    """A pick-and-place of the lego brick, stored as an operator would have recorded it."""
+    robot = ready_robot
+    info = robot.get_object("lego")
+    (x, y, z), yaw = info.top_down_grasp()
+    down = top_down_orientation((yaw + math.pi / 2) % math.pi - math.pi / 2)
+    bx, by, _ = robot.bin_center
+    steps = []
+    robot.move_to_pose(Pose((x, y, z + 0.25), down))
+    steps.append(stored_step(robot, 0, "move"))
+    robot.move_to_pose(Pose((x, y, z), down))
+    steps.append(stored_step(robot, 1, "pick"))
+    robot.move_to_pose(Pose((bx, by, 0.25), top_down_orientation(0.0)))
+    steps.append(stored_step(robot, 2, "move"))
+    robot.move_to_pose(Pose((bx, by, 0.15), top_down_orientation(0.0)))
+    steps.append(stored_step(robot, 3, "place"))
+    with app.state.database.transaction() as session:
+        demo = Demonstration(name="lego to bin", steps=steps)
+        session.add(demo)
+        session.flush()
+        demo_id = demo.id
+    robot.home()
+    robot.reset_scene("default")
+    robot.wait(0.3)
+    return demo_id
+
+
+def wait_finished(client, run_id: int, timeout: float = 60) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        run = client.get(f"/api/replays/{run_id}").json()
+        if run["status"] not in ("running", "paused"):
+            return run
+        time.sleep(0.05)
+    raise AssertionError("the replay did not finish")
+
+
+def lego_in_bin(robot) -> bool:
+    c = robot.get_object("lego").center
+    bx, by, _ = robot.bin_center
+    return abs(c[0] - bx) < 0.13 and abs(c[1] - by) < 0.13 and c[2] < 0.08
+
+
+@pytest.mark.parametrize("controller", ["joint", "cartesian"])
+def test_replay_with_each_controller_puts_the_object_in_the_bin(client, ready_robot, demonstration_id,
+                                                                 controller, app):
+    with app.state.database.session() as session:
+        step_ids = [s.id for s in session.get(Demonstration, demonstration_id).steps]
+    started = client.post(f"/api/demonstrations/{demonstration_id}/replay",
+                          json={"controllers": {str(i): controller for i in step_ids}})
+    assert started.status_code == 202 and started.json()["status"] == "running"
+    run = wait_finished(client, started.json()["id"])
+    assert run["status"] == "succeeded", run
+    assert [r["controller"] for r in run["results"]] == [controller] * 4
+    assert [r["outcome"] for r in run["results"]] == ["succeeded"] * 4
+    assert run["results"][1]["holding_object"] == "lego"
+    ready_robot.wait(1.0)
+    assert lego_in_bin(ready_robot)
+    listed = client.get("/api/replays", params={"demonstration_id": demonstration_id}).json()
+    assert listed["items"][0]["id"] == run["id"]
+
+
+def test_replaying_one_step_runs_only_that_step(client, demonstration_id, app):
+    with app.state.database.session() as session:
+        steps = session.get(Demonstration, demonstration_id).steps
+        target_id, target = steps[2].id, list(steps[2].ee_position)
+    started = client.post(f"/api/demonstrations/{demonstration_id}/steps/{target_id}/replay",
+                          json={"controller": "cartesian"})
+    run = wait_finished(client, started.json()["id"])
+    assert [r["step_id"] for r in run["results"]] == [target_id]
+    assert client.get("/api/robot/state").json()["ee_pose"]["position"] == pytest.approx(target, abs=0.002)
+
+
+def test_stop_ends_the_run_and_jogging_meanwhile_is_refused(client, demonstration_id):
+    run_id = client.post(f"/api/demonstrations/{demonstration_id}/replay", json={"speed": 0.2}).json()["id"]
+    assert client.post("/api/robot/jog", json={"dx": 0.01}).status_code == 409
+    paused = client.post(f"/api/replays/{run_id}/pause")
+    assert paused.status_code == 200
+    resumed = client.post(f"/api/replays/{run_id}/resume")
+    assert resumed.status_code == 200
+    stopped = client.post(f"/api/replays/{run_id}/stop")
+    assert stopped.status_code == 200
+    assert wait_finished(client, run_id)["status"] == "stopped"
+    assert client.post(f"/api/replays/{run_id}/resume").status_code == 409
+
+
+def test_replay_while_e_stopped_is_refused(client, demonstration_id):
+    client.post("/api/robot/estop")
+    try:
+        refused = client.post(f"/api/demonstrations/{demonstration_id}/replay", json={})
+        assert refused.status_code == 409 and "emergency stop" in refused.json()["detail"]
+    finally:
+        client.post("/api/robot/estop/clear")
+
+
+@pytest.mark.parametrize("body, status, message", [
+    ({"controllers": {"999999": "joint"}}, 422, "not part of"),
+    ({"first": 2, "last": 9}, 422, "outside"),
+    ({"speed": 0}, 422, "speed"),
+])
+def test_bad_replay_requests(client, demonstration_id, app, body, status, message):
+    response = client.post(f"/api/demonstrations/{demonstration_id}/replay", json=body)
+    assert response.status_code == status and message in response.json()["detail"]
+
+
+def test_unknown_controller_empty_and_unknown_demonstrations(client, demonstration_id, app):
+    with app.state.database.session() as session:
+        step_id = session.get(Demonstration, demonstration_id).steps[0].id
+    unknown = client.post(f"/api/demonstrations/{demonstration_id}/replay",
+                          json={"controllers": {str(step_id): "telepathy"}})
+    assert unknown.status_code == 422 and "unknown controller" in unknown.json()["detail"]
+    with app.state.database.transaction() as session:
+        empty = Demonstration(name="empty")
+        session.add(empty)
+        session.flush()
+        empty_id = empty.id
+    assert client.post(f"/api/demonstrations/{empty_id}/replay", json={}).status_code == 422
+    assert client.post("/api/demonstrations/987654/replay", json={}).status_code == 404
+    assert client.get("/api/replays/987654").status_code == 404
+    names = {c["name"] for c in client.get("/api/controllers").json()}
+    assert {"joint", "cartesian"} <= names
