@@ -91,6 +91,7 @@ def database_command(args: argparse.Namespace) -> int:
 BENCHMARKS = {
     "sim": "simulator: camera render time, physics rate, real time while streaming",
     "api": "dataset store API: record a step, list demonstrations, fetch a thumbnail",
+    "replay": "replay a pick-and-place with each controller: time and tracking error",
 }
 
 
