@@ -140,3 +140,22 @@ def test_progress_and_step_results_are_published(service, demonstration):
     assert types.count("step_result") == 2
     assert [e["data"]["index"] for e in seen if e["type"] == "step_result"] == [0, 1]
     assert seen[-1]["data"]["done"] == 2
+
+
+def test_estop_halts_the_arm_within_a_tenth_of_a_second_of_robot_time(service, demonstration):
+    import numpy as np
+
+    engine = ReplayEngine(service, default_registry())
+    engine.start(plan(demonstration, [2]))  # a long joint move over to the bin, at full speed
+    service.robot.wait(0.25)
+    before = np.array(service.state().joint_positions)
+    service.robot.wait(0.02)
+    speed_before = np.abs(np.array(service.state().joint_positions) - before).max() / 0.02
+    service.estop()
+    service.robot.wait(0.1)
+    halted = np.array(service.state().joint_positions)
+    service.robot.wait(0.02)
+    speed_after = np.abs(np.array(service.state().joint_positions) - halted).max() / 0.02
+    assert speed_before > 0.5  # rad/s: it was really moving
+    assert speed_after < 0.01
+    assert engine.wait().status is ReplayStatus.STOPPED
