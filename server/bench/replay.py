@@ -9,8 +9,9 @@ An operator's demonstration of the lego brick (hover, pick, over the bin, place)
 the simulated Panda; then, for each controller, the scene is reset and the whole demonstration
 replayed ``--runs`` times, step by step through the controller (its move, then its gripper
 action), as the replay engine does. Reported per
-controller (medians over the runs): replay time in simulated seconds (the robot's own clock, so
-independent of this machine's speed) and wall seconds in benchmark mode, success, and the tracking
+controller (medians over the runs, the simulation in real time as for an operator): replay time
+(wall clock, IK planning of each move included) and the part of it the arm spent moving or
+gripping, success, and the tracking
 error: how far the gripper's actual path strays from the path the controller means to follow
 (the straight line for Cartesian, the joint-space interpolation mapped through forward kinematics
 for Joint), max and mean over each move, in millimetres.
@@ -80,7 +81,7 @@ def replay_once(robot: SimPanda, steps: list[StepTarget], controller_name: str) 
     robot.wait(0.3)
     controller = default_registry().get(controller_name)
     errors_max, errors_mean = [], []
-    sim_start, wall_start = robot.get_state().time, time.perf_counter()
+    motion_seconds, wall_start = 0.0, time.perf_counter()
     for step in steps:
         state = robot.get_state()
         context = StepContext(robot=robot, step=step, steps=steps)
@@ -89,16 +90,17 @@ def replay_once(robot: SimPanda, steps: list[StepTarget], controller_name: str) 
         result = finish_step(context, controller.name, motion)
         if result.outcome is not Outcome.SUCCEEDED:
             return {"success": False}
+        motion_seconds += result.duration
         reference = intended_path(robot, controller_name, state.joint_positions, state.ee_pose.position, step)
         deviation = polyline_distance(path, reference)
         errors_max.append(float(deviation.max()))
         errors_mean.append(float(deviation.mean()))
-    sim_seconds, wall_seconds = robot.get_state().time - sim_start, time.perf_counter() - wall_start
+    wall_seconds = time.perf_counter() - wall_start
     robot.wait(1.0)
     c = robot.get_object(OBJECT).center
     bx, by, _ = robot.bin_center
     in_bin = abs(c[0] - bx) < 0.13 and abs(c[1] - by) < 0.13 and c[2] < 0.08
-    return {"success": in_bin, "sim_seconds": sim_seconds, "wall_seconds": wall_seconds,
+    return {"success": in_bin, "motion_seconds": motion_seconds, "wall_seconds": wall_seconds,
             "tracking_max_mm": 1000 * max(errors_max), "tracking_mean_mm": 1000 * statistics.mean(errors_mean)}
 
 
@@ -110,7 +112,7 @@ def run(argv: list[str]) -> int:
     if args.runs < 1:
         parser.error("--runs must be >= 1")
     results: dict = {"machine": machine_description(), "command": "cobot bench replay " + " ".join(argv)}
-    with SimPanda(SimPandaConfig(realtime=False, scene_preset="empty")) as robot:
+    with SimPanda(SimPandaConfig(realtime=True, scene_preset="empty")) as robot:
         robot.add_object(OBJECT, position=OBJECT_AT[0], yaw=OBJECT_AT[1])
         robot.wait(0.3)
         steps = demonstrate(robot)
@@ -121,7 +123,7 @@ def run(argv: list[str]) -> int:
             results[controller] = {
                 "runs": len(runs), "succeeded": len(ok),
                 **({key: statistics.median(r[key] for r in ok) for key in
-                    ("sim_seconds", "wall_seconds", "tracking_max_mm", "tracking_mean_mm")} if ok else {}),
+                    ("motion_seconds", "wall_seconds", "tracking_max_mm", "tracking_mean_mm")} if ok else {}),
             }
     print(f"machine: {results['machine']}")
     for controller in ("joint", "cartesian"):
@@ -129,8 +131,8 @@ def run(argv: list[str]) -> int:
         if not r.get("succeeded"):
             print(f"{controller}: 0 of {r['runs']} replays put the object in the bin")
             continue
-        print(f"{controller}: {r['succeeded']}/{r['runs']} in the bin; replay {r['sim_seconds']:.2f} s "
-              f"robot time ({r['wall_seconds']:.2f} s wall, benchmark mode); tracking error max "
+        print(f"{controller}: {r['succeeded']}/{r['runs']} in the bin; replay {r['wall_seconds']:.2f} s "
+              f"(of which motion {r['motion_seconds']:.2f} s, the rest IK planning); tracking error max "
               f"{r['tracking_max_mm']:.2f} mm, mean {r['tracking_mean_mm']:.3f} mm")
     if args.json:
         with open(args.json, "w") as f:
