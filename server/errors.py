@@ -32,6 +32,16 @@ class NotFound(LookupError):
     """An id or name that does not exist (404)."""
 
 
+MAX_ID = 2**31 - 1
+"""Row ids are 32-bit integers (PostgreSQL's ``integer``): larger ones cannot exist or bind."""
+
+
+def check_id(value: int, what: str) -> None:
+    """:class:`NotFound` for an id that cannot exist, before it reaches the database."""
+    if not 1 <= value <= MAX_ID:
+        raise NotFound(f"{what} {value} does not exist")
+
+
 class Conflict(Exception):
     """The request conflicts with the current state, e.g. a name already taken (409)."""
 

@@ -28,6 +28,7 @@ from server.db.database import Database
 from server.errors import install_exception_handlers
 from server.schemas import RobotStateOut
 from server.services.events import EventBus, publish_robot_state
+from server.services.frames import ThumbnailCache
 from server.controllers import default_registry
 from server.services.replay import ReplayEngine
 from server.services.replays import ReplayService
@@ -100,6 +101,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
     app.state.settings = settings
     app.state.events = EventBus()
     app.state.controllers = default_registry()
+    app.state.thumbnails = ThumbnailCache()
     install_exception_handlers(app)
     app.include_router(api_router)
     return app

@@ -10,7 +10,7 @@ from sqlalchemy import func, select
 from server.controllers import StepTarget
 from server.db.database import Database
 from server.db.models import Demonstration, ReplayRun, Step
-from server.errors import Conflict, InvalidRequest, NotFound
+from server.errors import Conflict, InvalidRequest, NotFound, check_id
 from server.services.replay import ReplayEngine, ReplayPlan, ReplayRun as RunState
 
 
@@ -33,6 +33,7 @@ class ReplayService:
               controllers: dict[int, str] | None = None) -> ReplayRun:
         """Replay steps ``first``..``last`` (positions, inclusive; default all) or only the step
         ``step_id``; ``controllers`` maps step ids to controllers for this run only."""
+        check_id(demonstration_id, "demonstration")
         with self.database.session() as session:
             demonstration = session.get(Demonstration, demonstration_id)
             if demonstration is None:
@@ -100,6 +101,7 @@ class ReplayService:
 
     # -- reading ---------------------------------------------------------------------------
     def get(self, run_id: int) -> ReplayRun:
+        check_id(run_id, "replay")
         with self.database.session() as session:
             row = session.get(ReplayRun, run_id)
             if row is None:

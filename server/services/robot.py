@@ -106,12 +106,18 @@ class RobotService:
         self._ids = itertools.count(1)
         self._current: MotionRecord | None = None
         self._estop = threading.Event()
+        self._kinematics: PandaKinematics | None = None
+        self._kinematics_lock = threading.Lock()
 
     def close(self) -> None:
         """Stop any motion and the camera stream (the robot itself stays connected)."""
         self.camera.close()
         self.stop()
         self._executor.shutdown(wait=True, cancel_futures=True)
+        with self._kinematics_lock:
+            if self._kinematics is not None:
+                self._kinematics.close()
+                self._kinematics = None
 
     # -- state -----------------------------------------------------------------------------
     @property
@@ -191,12 +197,7 @@ class RobotService:
             if self._estop.is_set():
                 raise EStopEngaged("the emergency stop is engaged: clear it (POST /api/robot/estop/clear) "
                                    "before moving the robot")
-            current = self._current
-            if current is not None and not current.done:
-                raise RobotBusy(f"the robot is busy with motion {current.motion_id} ({current.kind}); "
-                                "stop it or wait for it to finish")
-            if self._robot_is_moving():
-                raise RobotBusy("the robot is busy with a motion")
+            self._check_idle_locked()
             record = MotionRecord(next(self._ids), kind, self._executor.submit(motion))
             self._current = record
         log.info("motion %d (%s) accepted", record.motion_id, kind)

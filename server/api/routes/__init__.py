@@ -2,7 +2,9 @@
 
 from fastapi import APIRouter
 
+from server.api.routes import archive
 from server.api.routes import camera, events, health, replays, robot, scene
+from server.api.routes import demonstrations, frames
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)
@@ -11,3 +13,6 @@ api_router.include_router(camera.router)
 api_router.include_router(scene.router)
 api_router.include_router(events.router)
 api_router.include_router(replays.router)
+api_router.include_router(demonstrations.router)
+api_router.include_router(frames.router)
+api_router.include_router(archive.router)
