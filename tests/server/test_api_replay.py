@@ -8,41 +8,33 @@ import time
 
 import pytest
 
-from server.db.models import Demonstration, Step
-from sim_backend.robot import Pose
+from server.db.models import Demonstration
 from sim_backend.sim_panda import top_down_orientation
 
 
-def stored_step(robot, position: int, action: str) -> Step:
-    state = robot.get_state()
-    return Step(position=position, action=action, ee_position=list(state.ee_pose.position),
-                ee_orientation=list(state.ee_pose.orientation),
-                joint_positions=list(state.joint_positions), gripper_width=state.gripper_width)
+def move_to(client, position, orientation) -> None:
+    response = client.post("/api/robot/move/pose", json={"position": list(position),
+                                                         "orientation": list(orientation)})
+    assert response.status_code == 200, response.text
 
 
 @pytest.fixture
-def demonstration_id(app, ready_robot):
-    """A pick-and-place of the lego brick, stored as an operator would have recorded it."""
+def demonstration_id(client, ready_robot):
+    """A pick-and-place of the lego brick, recorded through the API as an operator would."""
     robot = ready_robot
     info = robot.get_object("lego")
     (x, y, z), yaw = info.top_down_grasp()
     down = top_down_orientation((yaw + math.pi / 2) % math.pi - math.pi / 2)
     bx, by, _ = robot.bin_center
-    steps = []
-    robot.move_to_pose(Pose((x, y, z + 0.25), down))
-    steps.append(stored_step(robot, 0, "move"))
-    robot.move_to_pose(Pose((x, y, z), down))
-    steps.append(stored_step(robot, 1, "pick"))
-    robot.move_to_pose(Pose((bx, by, 0.25), top_down_orientation(0.0)))
-    steps.append(stored_step(robot, 2, "move"))
-    robot.move_to_pose(Pose((bx, by, 0.15), top_down_orientation(0.0)))
-    steps.append(stored_step(robot, 3, "place"))
-    with app.state.database.transaction() as session:
-        demo = Demonstration(name="lego to bin", steps=steps)
-        session.add(demo)
-        session.flush()
-        demo_id = demo.id
-    robot.home()
+    demo_id = client.post("/api/demonstrations", json={"name": "lego to bin"}).json()["id"]
+    for position, orientation, action in (((x, y, z + 0.25), down, "move"), ((x, y, z), down, "pick"),
+                                          ((bx, by, 0.25), top_down_orientation(0.0), "move"),
+                                          ((bx, by, 0.15), top_down_orientation(0.0), "place")):
+        move_to(client, position, orientation)
+        recorded = client.post(f"/api/demonstrations/{demo_id}/steps", json={"action": action})
+        assert recorded.status_code == 201, recorded.text
+    assert recorded.json()["gripper"]["holding_object"] is None  # placed: the lego is in the bin
+    client.post("/api/robot/home")
     robot.reset_scene("default")
     robot.wait(0.3)
     return demo_id
@@ -142,3 +134,14 @@ def test_unknown_controller_empty_and_unknown_demonstrations(client, demonstrati
     assert client.get("/api/replays/987654").status_code == 404
     names = {c["name"] for c in client.get("/api/controllers").json()}
     assert {"joint", "cartesian"} <= names
+
+
+def test_changing_a_steps_controller_during_a_run_applies_when_that_step_starts(client, demonstration_id):
+    steps = client.get(f"/api/demonstrations/{demonstration_id}").json()["steps"]
+    run_id = client.post(f"/api/demonstrations/{demonstration_id}/replay", json={"speed": 0.5}).json()["id"]
+    patched = client.patch(f"/api/demonstrations/{demonstration_id}/steps/{steps[2]['id']}",
+                           json={"controller": "cartesian"})  # while step 0 or 1 runs
+    assert patched.status_code == 200, patched.text
+    run = wait_finished(client, run_id)
+    assert run["status"] == "succeeded"
+    assert [r["controller"] for r in run["results"]] == ["joint", "cartesian", "cartesian", "cartesian"]
