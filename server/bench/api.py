@@ -10,7 +10,8 @@ port and measures, over HTTP:
 
 1. record: ``POST /api/demonstrations/{id}/steps`` (a move step: robot snapshot, fresh wrist
    frame, PNG encode, one transaction), the robot jogged a little between recordings so that
-   every frame is new. Target: median <= 150 ms.
+   every frame is new; two warm-up recordings first (the render process starts with the server).
+   Target: median <= 150 ms.
 2. list: ``GET /api/demonstrations`` (first page of 50, with step counts) with 1,000
    demonstrations stored. Target: p99 <= 50 ms.
 3. thumbnail: ``GET /api/frames/{id}/thumbnail.jpg``. Target: p99 <= 20 ms.
@@ -90,6 +91,8 @@ def run(argv: list[str]) -> int:
         try:
             with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60) as client:
                 demo = client.post("/api/demonstrations", json={"name": "bench"}).json()
+                for _ in range(2):  # warm-up: the first frame waits for the render process to start
+                    client.post(f"/api/demonstrations/{demo['id']}/steps", json={"action": "move"})
                 record_times, frame_urls = [], []
                 for i in tqdm(range(args.recordings), desc="record", unit="step", leave=False):
                     step = 0.01 if i % 2 else -0.01
