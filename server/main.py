@@ -72,7 +72,8 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         service = RobotService(active, camera_fps=settings.camera_fps)
         app.state.robot_service = service
         app.state.scene_service = SceneService(active)
-        engine = ReplayEngine(service, app.state.controllers, events=app.state.events)
+        engine = ReplayEngine(service, app.state.controllers, events=app.state.events,
+                              defaults=settings.default_controllers)
         app.state.replay_service = ReplayService(database, engine)
         warm_up = _warm_up_renderer(active) if owned else None
         state_task = asyncio.create_task(publish_robot_state(
@@ -101,6 +102,10 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
     app.state.settings = settings
     app.state.events = EventBus()
     app.state.controllers = default_registry()
+    unknown = set(settings.default_controllers.values()) - set(app.state.controllers.names())
+    if unknown:
+        raise ValueError(f"COBOT_DEFAULT_CONTROLLERS names unknown controllers {sorted(unknown)}: "
+                         f"use {', '.join(app.state.controllers.names())}")
     app.state.thumbnails = ThumbnailCache()
     install_exception_handlers(app)
     app.include_router(api_router)

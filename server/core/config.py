@@ -33,12 +33,24 @@ class Settings(BaseSettings):
     """Upper bound on how often the wrist camera is rendered for streams."""
     events_state_hz: float = Field(20.0, ge=1.0, le=100.0)
     """How often the events WebSocket sends the robot state."""
+    default_controllers: dict[str, str] = Field(
+        default_factory=lambda: {"move": "joint", "pick": "cartesian", "place": "cartesian"})
+    """Controller per action for steps that neither the run nor the step overrides, e.g.
+    ``COBOT_DEFAULT_CONTROLLERS='{"move": "cartesian", "pick": "cartesian", "place": "cartesian"}'``."""
     realtime: bool = True
     """Run the simulation at wall-clock rate (false: as fast as the CPU allows)."""
     renderer: Literal["auto", "egl", "tiny"] = "auto"
     scene_preset: str = Field("default", min_length=1)
     api_token: str | None = Field(None, repr=False)
     """Reserved for authenticating API clients; binding a non-loopback host requires it."""
+
+    @field_validator("default_controllers")
+    @classmethod
+    def _every_action_has_a_controller(cls, value: dict[str, str]) -> dict[str, str]:
+        actions = {"move", "pick", "place"}
+        if set(value) != actions:
+            raise ValueError(f"give a controller for exactly the actions {sorted(actions)}, got {sorted(value)}")
+        return value
 
     @field_validator("data_dir")
     @classmethod

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from server.controllers import (
+    DEFAULT_CONTROLLERS,
     ControllerRegistry,
     Outcome,
     StepContext,
@@ -91,6 +92,7 @@ class ReplayEngine:
         events: EventBus | None = None,
         step_override: Callable[[StepTarget], str | None] | None = None,
         on_update: Callable[[ReplayRun], None] | None = None,
+        defaults: dict[str, str] | None = None,
     ) -> None:
         """``step_override`` reads a step's current controller override (from the database),
         ``on_update`` persists a run after every change of its status or results."""
@@ -99,6 +101,8 @@ class ReplayEngine:
         self.events = events
         self.step_override = step_override
         self.on_update = on_update
+        self.defaults = dict(defaults or DEFAULT_CONTROLLERS)
+        """Controller per action when neither the run nor the step says otherwise."""
         self._ids = itertools.count(1)
         self._lock = threading.Lock()
         self._active: ReplayRun | None = None
@@ -118,6 +122,8 @@ class ReplayEngine:
             raise InvalidRequest("nothing to replay: the demonstration has no steps in that range")
         if not 0 < plan.speed <= 1:
             raise InvalidRequest(f"speed must be in (0, 1], got {plan.speed}")
+        for name in self.defaults.values():
+            self.registry.get(name)  # a misconfigured default fails loudly, before anything moves
         for index, name in plan.overrides.items():
             if not 0 <= index < len(plan.steps):
                 raise InvalidRequest(f"controller override for step {index}, which does not exist")
@@ -206,7 +212,7 @@ class ReplayEngine:
             current = step
             if self.step_override is not None:  # edited since the run started?
                 current = StepTarget(**{**step.__dict__, "controller": self.step_override(step)})
-            name = choose_controller(current, run.plan.overrides)
+            name = choose_controller(current, run.plan.overrides, self.defaults)
             try:
                 controller = self.registry.get(name)
             except UnknownController as exc:

@@ -49,3 +49,11 @@ def test_invalid_values_are_rejected(field, value):
 
 def test_token_is_not_shown_in_the_repr():
     assert "s3cret" not in repr(Settings(api_token="s3cret"))
+
+
+def test_default_controllers_must_name_every_action():
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="exactly the actions"):
+        Settings(default_controllers={"move": "joint"})
+    assert Settings().default_controllers["pick"] == "cartesian"

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from fastapi.testclient import TestClient
 
 from server.main import create_app
@@ -57,3 +59,13 @@ def test_openapi_documents_every_endpoint(client):
 def test_unknown_route_is_a_json_404(client):
     response = client.get("/api/nothing-here")
     assert response.status_code == 404 and "detail" in response.json()
+
+
+def test_create_app_refuses_default_controllers_that_do_not_exist(robot, tmp_path):
+    from server.core.config import Settings
+    from server.main import create_app
+
+    settings = Settings(data_dir=tmp_path, realtime=False,
+                        default_controllers={"move": "joint", "pick": "telepathy", "place": "joint"})
+    with pytest.raises(ValueError, match="telepathy"):
+        create_app(settings, robot=robot)

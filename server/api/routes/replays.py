@@ -8,7 +8,6 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Query, Request, status
 
 from server.api.deps import get_replay_service
-from server.controllers import DEFAULT_CONTROLLERS
 from server.replay_schemas import (
     ControllerOut,
     ReplayRequest,
@@ -32,9 +31,10 @@ def list_controllers(request: Request) -> list[ControllerOut]:
 
 
 @router.get("/controllers/defaults", response_model=dict[str, str])
-def default_controllers() -> dict[str, str]:
-    """The controller each action uses when neither the run nor the step overrides it."""
-    return DEFAULT_CONTROLLERS
+def default_controllers(service: ReplayServiceDep) -> dict[str, str]:
+    """The controller each action uses when neither the run nor the step overrides it
+    (``COBOT_DEFAULT_CONTROLLERS``)."""
+    return service.engine.defaults
 
 
 @router.post("/demonstrations/{demonstration_id}/replay", response_model=ReplayRunOut,

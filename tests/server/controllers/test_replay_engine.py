@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from server.controllers import default_registry
+from server.controllers import UnknownController, default_registry
 from server.errors import InvalidRequest
 from server.services.events import EventBus
 from server.services.replay import ReplayEngine, ReplayPlan, ReplayStatus
@@ -159,3 +159,19 @@ def test_estop_halts_the_arm_within_a_tenth_of_a_second_of_robot_time(service, d
     assert speed_before > 0.5  # rad/s: it was really moving
     assert speed_after < 0.01
     assert engine.wait().status is ReplayStatus.STOPPED
+
+
+def test_the_default_controller_per_action_is_configurable(service, demonstration):
+    engine = ReplayEngine(service, default_registry(),
+                          defaults={"move": "cartesian", "pick": "joint", "place": "joint"})
+    run = engine.start(plan(demonstration))
+    engine.wait()
+    assert [r["controller"] for r in run.results] == ["cartesian", "joint", "cartesian", "joint"]
+
+
+def test_a_default_naming_an_unknown_controller_is_refused_before_moving(service, demonstration):
+    engine = ReplayEngine(service, default_registry(),
+                          defaults={"move": "telepathy", "pick": "joint", "place": "joint"})
+    with pytest.raises(UnknownController):
+        engine.start(plan(demonstration))
+    assert engine.active is None
