@@ -57,67 +57,15 @@ def database_url(request) -> str:
     return request.getfixturevalue("sqlite_url" if request.param == "sqlite" else "postgres_url")
 
 
-class LiveServer:
-    """``cobot serve`` in a subprocess of its own, on a free loopback port."""
-
-    def __init__(self, data_dir, extra_env: dict[str, str] | None = None) -> None:
-        import socket
-
-        with socket.socket() as sock:
-            sock.bind(("127.0.0.1", 0))
-            self.port = sock.getsockname()[1]
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.env = {**os.environ, "COBOT_DATA_DIR": str(data_dir), "COBOT_PORT": str(self.port),
-                    "COBOT_HOST": "127.0.0.1", **(extra_env or {})}
-        self.process = None
-
-    def start(self, timeout: float = 60.0) -> "LiveServer":
-        import subprocess
-        import sys
-        import time
-
-        import httpx
-
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--log-level", "warning"],
-            env=self.env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-        )
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.process.poll() is not None:
-                raise RuntimeError(f"cobot serve exited: {self.process.stderr.read().decode()[-2000:]}")
-            try:
-                if httpx.get(f"{self.url}/api/health", timeout=1.0).status_code == 200:
-                    return self
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        raise RuntimeError("cobot serve did not become healthy")
-
-    def kill(self) -> None:
-        """SIGKILL: no shutdown handlers, no flushing; what was acknowledged must survive."""
-        import signal
-
-        if self.process is not None and self.process.poll() is None:
-            self.process.send_signal(signal.SIGKILL)
-            self.process.wait(timeout=10)
-
-    def stop(self) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=15)
-            except Exception:  # noqa: BLE001
-                self.kill()
-
-
 @pytest.fixture
 def live_server_factory(tmp_path):
     """Start (and restart) ``cobot serve`` processes sharing one data dir."""
-    servers: list[LiveServer] = []
+    from server.process import ServerProcess
 
-    def start(**env: str) -> LiveServer:
-        server = LiveServer(tmp_path / "data", env).start()
+    servers: list[ServerProcess] = []
+
+    def start(**env: str) -> ServerProcess:
+        server = ServerProcess(tmp_path / "data", env).start()
         servers.append(server)
         return server
 

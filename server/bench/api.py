@@ -21,10 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import socket
-import subprocess
-import sys
 import tempfile
 import time
 
@@ -33,31 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 from server.bench.sim import machine_description
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def start_server(data_dir: str, port: int) -> subprocess.Popen:
-    env = {**os.environ, "COBOT_DATA_DIR": data_dir, "COBOT_PORT": str(port), "COBOT_HOST": "127.0.0.1"}
-    env.pop("COBOT_DATABASE_URL", None)
-    process = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--log-level", "warning"],
-                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            raise SystemExit("cobot bench api: `cobot serve` exited during start-up")
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
-                return process
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.2)
-    process.kill()
-    raise SystemExit("cobot bench api: `cobot serve` did not become healthy in 90 s")
+from server.process import ServerProcess
 
 
 def summary(times: list[float]) -> dict:
@@ -86,10 +58,13 @@ def run(argv: list[str]) -> int:
 
     results: dict = {"machine": machine_description(), "command": "cobot bench api " + " ".join(argv)}
     with tempfile.TemporaryDirectory(prefix="cobot-bench-api-") as data_dir:
-        port = free_port()
-        server = start_server(data_dir, port)
+        server = ServerProcess(data_dir, {"COBOT_DATABASE_URL": ""})
         try:
-            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60) as client:
+            server.start()
+        except RuntimeError as exc:
+            raise SystemExit(f"cobot bench api: {exc}") from None
+        try:
+            with httpx.Client(base_url=server.url, timeout=60) as client:
                 demo = client.post("/api/demonstrations", json={"name": "bench"}).json()
                 for _ in range(2):  # warm-up: the first frame waits for the render process to start
                     client.post(f"/api/demonstrations/{demo['id']}/steps", json={"action": "move"})
@@ -114,11 +89,7 @@ def run(argv: list[str]) -> int:
                                for i in tqdm(range(args.requests), desc="thumbnail", leave=False)]
                 results["thumbnail"] = summary(thumb_times)
         finally:
-            server.terminate()
-            try:
-                server.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                server.kill()
+            server.stop()
 
     print(f"machine: {results['machine']}")
     for name, target in (("record", "median <= 150 ms"), ("list", "p99 <= 50 ms"),

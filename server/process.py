@@ -1,0 +1,79 @@
+"""``cobot serve`` as a child process: for benchmarks and tests that need the real thing (HTTP
+over loopback, a process that can be killed).
+
+Usage::
+
+    with ServerProcess(data_dir) as server:       # a free loopback port, waits until healthy
+        httpx.get(f"{server.url}/api/health")
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+class ServerProcess:
+    def __init__(self, data_dir: str | Path, env: dict[str, str] | None = None) -> None:
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.env = {**os.environ, "COBOT_DATA_DIR": str(data_dir), "COBOT_PORT": str(self.port),
+                    "COBOT_HOST": "127.0.0.1", **(env or {})}
+        self.process: subprocess.Popen | None = None
+        self._log = tempfile.TemporaryFile()
+
+    def start(self, timeout: float = 90.0) -> "ServerProcess":
+        """Start it and wait for ``/api/health``; RuntimeError (with its log) if it fails."""
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "server.cli", "serve", "--log-level", "warning"],
+            env=self.env, stdout=subprocess.DEVNULL, stderr=self._log)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"cobot serve exited during start-up:\n{self.log()[-2000:]}")
+            try:
+                if httpx.get(f"{self.url}/api/health", timeout=1.0).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        self.kill()
+        raise RuntimeError(f"cobot serve did not become healthy in {timeout:.0f} s")
+
+    def log(self) -> str:
+        self._log.seek(0)
+        return self._log.read().decode(errors="replace")
+
+    def kill(self) -> None:
+        """SIGKILL: no shutdown handlers, no flushing."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(signal.SIGKILL)
+            self.process.wait(timeout=10)
+
+    def stop(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+    def __enter__(self) -> "ServerProcess":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
