@@ -31,6 +31,12 @@ def get_replay_service(request: Request):
     return request.app.state.replay_service
 
 
+def get_read_session(request: Request) -> Iterator[Session]:
+    """A session per request that only reads (GET endpoints)."""
+    with request.app.state.database.read_session() as session:
+        yield session
+
+
 def get_robot_service(request: Request) -> RobotService:
     return request.app.state.robot_service
 
@@ -48,6 +54,7 @@ def wait_query(
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 DatabaseDep = Annotated[Database, Depends(get_database)]
 SessionDep = Annotated[Session, Depends(get_session)]
+ReadSessionDep = Annotated[Session, Depends(get_read_session)]
 RobotServiceDep = Annotated[RobotService, Depends(get_robot_service)]
 SceneServiceDep = Annotated[SceneService, Depends(get_scene_service)]
 WaitQuery = Annotated[bool | None, Depends(wait_query)]

@@ -23,6 +23,11 @@ class Database:
         self.url = url
         self.engine = make_engine(url)
         self.sessions = make_session_factory(self.engine)
+        if self.engine.dialect.name == "sqlite":
+            self.read_engine = make_engine(url, for_writing=False)
+        else:
+            self.read_engine = self.engine
+        self.read_sessions = make_session_factory(self.read_engine)
 
     @classmethod
     def open(cls, url: str) -> "Database":
@@ -33,6 +38,10 @@ class Database:
     def session(self) -> Session:
         return self.sessions()
 
+    def read_session(self) -> Session:
+        """A session for reading only: on SQLite it never waits for a writer (nor blocks one)."""
+        return self.read_sessions()
+
     @contextmanager
     def transaction(self) -> Iterator[Session]:
         """A session whose work is committed at the end of the block, or rolled back whole."""
@@ -41,3 +50,4 @@ class Database:
 
     def dispose(self) -> None:
         self.engine.dispose()
+        self.read_engine.dispose()

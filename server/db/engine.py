@@ -9,9 +9,13 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 
-def make_engine(url: str) -> Engine:
+def make_engine(url: str, for_writing: bool = True) -> Engine:
     """An engine for ``url``. SQLite gets WAL, foreign keys and a busy timeout, and its folder
-    is created; every connection of a PostgreSQL engine is checked before use."""
+    is created; every connection of a PostgreSQL engine is checked before use.
+
+    On SQLite a writing engine begins every transaction with ``BEGIN IMMEDIATE`` (writers queue
+    up instead of deadlocking); a reading one (``for_writing=False``) with a plain ``BEGIN``, so
+    that in WAL mode reads never wait for a writer."""
     parsed = make_url(url)
     if parsed.get_backend_name() == "sqlite":
         if parsed.database and parsed.database != ":memory:":
@@ -31,7 +35,7 @@ def make_engine(url: str) -> Engine:
         def _sqlite_begin_immediate(connection) -> None:
             # Take the write lock at BEGIN: two read-then-write transactions can then never
             # deadlock on the upgrade from a read to a write lock.
-            connection.exec_driver_sql("BEGIN IMMEDIATE")
+            connection.exec_driver_sql("BEGIN IMMEDIATE" if for_writing else "BEGIN")
 
         # Let the "begin" event issue BEGIN itself.
         @event.listens_for(engine, "connect")

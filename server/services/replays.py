@@ -34,7 +34,7 @@ class ReplayService:
         """Replay steps ``first``..``last`` (positions, inclusive; default all) or only the step
         ``step_id``; ``controllers`` maps step ids to controllers for this run only."""
         check_id(demonstration_id, "demonstration")
-        with self.database.session() as session:
+        with self.database.read_session() as session:
             demonstration = session.get(Demonstration, demonstration_id)
             if demonstration is None:
                 raise NotFound(f"demonstration {demonstration_id} does not exist")
@@ -83,7 +83,7 @@ class ReplayService:
         """The step's controller override as stored now (it may change during a run)."""
         if step.step_id is None:
             return step.controller
-        with self.database.session() as session:
+        with self.database.read_session() as session:
             row = session.get(Step, step.step_id)
             return row.controller if row is not None else step.controller
 
@@ -102,14 +102,14 @@ class ReplayService:
     # -- reading ---------------------------------------------------------------------------
     def get(self, run_id: int) -> ReplayRun:
         check_id(run_id, "replay")
-        with self.database.session() as session:
+        with self.database.read_session() as session:
             row = session.get(ReplayRun, run_id)
             if row is None:
                 raise NotFound(f"replay {run_id} does not exist")
             return row
 
     def list(self, demonstration_id: int | None = None, offset: int = 0, limit: int = 50) -> tuple[list[ReplayRun], int]:
-        with self.database.session() as session:
+        with self.database.read_session() as session:
             query = select(ReplayRun)
             count = select(func.count(ReplayRun.id))
             if demonstration_id is not None:

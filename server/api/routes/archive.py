@@ -14,7 +14,7 @@ from urllib.parse import quote
 import anyio
 from fastapi import APIRouter, HTTPException, Request, Response, status
 
-from server.api.deps import DatabaseDep, SessionDep
+from server.api.deps import DatabaseDep, ReadSessionDep
 from server.archive_schemas import ImportedDemonstrationOut
 from server.db.database import Database
 from server.db.models import Demonstration
@@ -49,7 +49,7 @@ _ARCHIVE_BODY = {
     responses={200: {"content": {"application/zip": {}}, "description": "the demonstration as one archive"},
                404: {"description": "no demonstration with this id"}},
 )
-def export_archive(demonstration_id: int, session: SessionDep) -> Response:
+def export_archive(demonstration_id: int, session: ReadSessionDep) -> Response:
     """A demonstration with its steps, examples and frames as one ZIP archive, for
     `POST /api/demonstrations/import` on this or another installation."""
     with session.begin():

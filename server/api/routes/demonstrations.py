@@ -7,7 +7,7 @@ import logging
 
 from fastapi import APIRouter, Query, Response, status
 
-from server.api.deps import RobotServiceDep, SessionDep
+from server.api.deps import ReadSessionDep, RobotServiceDep, SessionDep
 from server.demonstration_schemas import (
     DemonstrationCreate,
     DemonstrationOut,
@@ -56,7 +56,7 @@ def create_demonstration(body: DemonstrationCreate, session: SessionDep,
 
 @router.get("", response_model=DemonstrationPageOut)
 def list_demonstrations(
-    session: SessionDep,
+    session: ReadSessionDep,
     offset: int = Query(0, ge=0, le=MAX_ID),
     limit: int = Query(50, ge=1, le=200),
 ) -> DemonstrationPageOut:
@@ -67,7 +67,7 @@ def list_demonstrations(
 
 
 @router.get("/{demonstration_id}", response_model=DemonstrationOut, responses=NOT_FOUND)
-def get_demonstration(demonstration_id: int, session: SessionDep) -> DemonstrationOut:
+def get_demonstration(demonstration_id: int, session: ReadSessionDep) -> DemonstrationOut:
     """The demonstration with its steps in order (poses, joints, gripper, frame URLs)."""
     return DemonstrationOut.from_detail(store.get_demonstration(session, demonstration_id))
 
@@ -140,7 +140,7 @@ def _gripper_after(robot: RobotService, action: str) -> GripperAfterOut:
 
 
 @router.get("/{demonstration_id}/steps/{step_id}", response_model=StepOut, responses=NOT_FOUND)
-def get_step(demonstration_id: int, step_id: int, session: SessionDep) -> StepOut:
+def get_step(demonstration_id: int, step_id: int, session: ReadSessionDep) -> StepOut:
     step, examples = store.get_step(session, demonstration_id, step_id)
     return StepOut.from_step(step, examples)
 
@@ -201,7 +201,7 @@ def add_example(demonstration_id: int, step_id: int, session: SessionDep,
 
 @router.get("/{demonstration_id}/steps/{step_id}/examples", response_model=list[ExampleOut],
             responses=NOT_FOUND)
-def list_examples(demonstration_id: int, step_id: int, session: SessionDep) -> list[ExampleOut]:
+def list_examples(demonstration_id: int, step_id: int, session: ReadSessionDep) -> list[ExampleOut]:
     return [ExampleOut.from_example(e) for e in store.list_examples(session, demonstration_id, step_id)]
 
 

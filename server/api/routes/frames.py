@@ -10,7 +10,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Header, Request, Response, status
 
-from server.api.deps import SessionDep
+from server.api.deps import ReadSessionDep
 from server.errors import MAX_ID, NotFound
 from server.services import frames
 
@@ -55,7 +55,7 @@ def _digest(session, frame_id: int) -> str:
 
 @router.get("/{frame_id}.png", response_class=Response, responses={
     200: {"content": {"image/png": {}}, "description": "the frame exactly as recorded"}, **NOT_FOUND})
-def frame_png(frame_id: int, session: SessionDep, if_none_match: IfNoneMatch = None) -> Response:
+def frame_png(frame_id: int, session: ReadSessionDep, if_none_match: IfNoneMatch = None) -> Response:
     with session.begin():
         etag = _etag(_digest(session, frame_id))
         if _matches(if_none_match, etag):
@@ -70,7 +70,7 @@ def frame_png(frame_id: int, session: SessionDep, if_none_match: IfNoneMatch = N
     200: {"content": {"image/jpeg": {}}, "description": "a JPEG of the frame, at most "
                                                          f"{frames.THUMBNAIL_SIDE} pixels wide"},
     **NOT_FOUND})
-def frame_thumbnail(frame_id: int, session: SessionDep, cache: ThumbnailCacheDep,
+def frame_thumbnail(frame_id: int, session: ReadSessionDep, cache: ThumbnailCacheDep,
                     if_none_match: IfNoneMatch = None) -> Response:
     with session.begin():
         digest = _digest(session, frame_id)

@@ -43,3 +43,31 @@ def test_sqlite_runs_in_wal_mode_with_foreign_keys(sqlite_url):
             assert connection.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
     finally:
         engine.dispose()
+
+
+def test_sqlite_reads_do_not_wait_for_a_writer(sqlite_url):
+    """A write transaction holds SQLite's write lock; a read session still answers at once."""
+    import time
+
+    from server.db.database import Database
+    from server.db.models import Demonstration
+
+    database = Database.open(sqlite_url)
+    try:
+        with database.transaction() as session:
+            session.add(Demonstration(name="committed"))
+        writer = database.session()
+        writer.begin()
+        writer.add(Demonstration(name="in flight"))
+        writer.flush()  # holds the write lock until commit
+        try:
+            started = time.monotonic()
+            with database.read_session() as reader:
+                names = [d.name for d in reader.query(Demonstration).all()]
+            assert time.monotonic() - started < 1.0
+            assert names == ["committed"]  # and it does not see the uncommitted row
+        finally:
+            writer.rollback()
+            writer.close()
+    finally:
+        database.dispose()
