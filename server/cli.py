@@ -5,6 +5,7 @@ Usage::
     cobot serve                       # API on 127.0.0.1:8000, simulated Panda in real time
     cobot serve --port 9000 --log-level debug
     COBOT_API_TOKEN=... cobot serve --host 0.0.0.0
+    cobot worker --workers 2          # train on the configured queue (COBOT_REDIS_URL or the data dir)
     cobot db upgrade                  # migrate COBOT_DATABASE_URL to the latest schema
     cobot db current                  # which schema revision the database is at
     cobot bench sim --help            # simulator benchmarks (options belong to the benchmark)
@@ -69,6 +70,32 @@ def serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def worker(args: argparse.Namespace) -> int:
+    """Consume the training queue until SIGINT / SIGTERM; runs in progress go back to the queue."""
+    from pydantic import ValidationError
+
+    from server.core.config import Settings
+    from server.db.migrate import upgrade
+    from workers.consumer import TrainingConsumer
+    from workers.queue import TrainingQueue
+
+    try:
+        settings = Settings()
+    except ValidationError as exc:
+        print(f"cobot worker: invalid settings:\n{exc}", file=sys.stderr)
+        return 2
+    configure_logging(args.log_level)
+    upgrade(settings.database_url)
+    queue = TrainingQueue.from_settings(settings)
+    log.info("training worker on the %s queue %r with %d worker(s)",
+             "Redis" if settings.redis_url else "SQLite", settings.queue_name, args.workers)
+    try:
+        TrainingConsumer(queue, workers=args.workers).run()
+    finally:
+        queue.close()
+    return 0
+
+
 def database_command(args: argparse.Namespace) -> int:
     from server.core.config import Settings
     from server.db.engine import make_engine
@@ -92,6 +119,8 @@ BENCHMARKS = {
     "sim": "simulator: camera render time, physics rate, real time while streaming",
     "api": "dataset store API: record a step, list demonstrations, fetch a thumbnail",
     "replay": "replay a pick-and-place with each controller: time and tracking error",
+    "train": "GraspNet training: wall time of the default run, share generating samples, metrics",
+    "inference": "GraspNet full-frame (480x640) inference time per camera frame",
 }
 
 
@@ -113,6 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     serve_parser.add_argument("--host", help="address to listen on (default: COBOT_HOST or 127.0.0.1)")
     serve_parser.add_argument("--port", type=int, help="port to listen on (default: COBOT_PORT or 8000)")
     serve_parser.add_argument("--log-level", choices=LOG_LEVELS, default="info")
+
+    worker_parser = commands.add_parser("worker", help="train step models from the task queue",
+                                        description="Run a training consumer on the configured queue "
+                                        "(COBOT_REDIS_URL, else the SQLite queue in COBOT_DATA_DIR).")
+    worker_parser.add_argument("--workers", type=int, default=1,
+                               help="training runs at once (each in a process of its own; default 1)")
+    worker_parser.add_argument("--log-level", choices=LOG_LEVELS, default="info")
 
     db_parser = commands.add_parser("db", help="database schema: upgrade, current revision")
     db_commands = db_parser.add_subparsers(dest="db_command", required=True, metavar="ACTION")
@@ -137,6 +173,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command == "serve":
         return serve(args)
+    if args.command == "worker":
+        if args.workers < 1:
+            parser.error("--workers must be at least 1")
+        return worker(args)
     if args.command == "db":
         return database_command(args)
     parser.error(f"unknown command {args.command!r}")

@@ -35,6 +35,8 @@ from server.services.replays import ReplayService
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
 from sim_backend.robot import Robot
+from workers.consumer import TrainingConsumer
+from workers.queue import TrainingQueue
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +69,8 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         log.info("opening the database (migrating to the latest schema)")
         database = await anyio.to_thread.run_sync(Database.open, settings.database_url)
         app.state.database = database
+        queue = TrainingQueue.from_settings(settings)
+        app.state.training_queue = queue
         log.info("connecting the robot")
         await anyio.to_thread.run_sync(active.connect)
         service = RobotService(active, camera_fps=settings.camera_fps)
@@ -81,10 +85,17 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
             lambda: RobotStateOut.from_state(service.state()).model_dump(mode="json"),
             settings.events_state_hz))
         log.info("robot ready")
+        consumer = None
         try:
+            if settings.embedded_worker:
+                consumer = TrainingConsumer(queue, workers=settings.training_workers, embedded=True)
+                await anyio.to_thread.run_sync(consumer.start)
             yield
         finally:
             state_task.cancel()
+            if consumer is not None:
+                await anyio.to_thread.run_sync(consumer.stop)
+            queue.close()
             await anyio.to_thread.run_sync(service.close)
             if warm_up is not None:  # a renderer started after disconnect would be orphaned
                 await anyio.to_thread.run_sync(warm_up.join, 30.0)

@@ -72,3 +72,41 @@ def live_server_factory(tmp_path):
     yield start
     for server in servers:
         server.stop()
+
+
+TINY_TRAINING = {"iterations": 20, "batch_size": 16, "checkpoint_every": 10, "eval_samples": 32}
+"""A training config that runs in about a second: for tests of the machinery, not the model."""
+
+
+@pytest.fixture
+def tiny_training() -> dict:
+    return dict(TINY_TRAINING)
+
+
+@pytest.fixture
+def pick_demonstration():
+    """``make(database, seed=0, hover_frame=True, name="pick")`` stores a demonstration of a move
+    step (the hover pose, with a synthetic frame unless ``hover_frame`` is false) and a pick step;
+    returns (demonstration id, move step id, pick step id)."""
+    from server.services import demonstrations as store
+    from server.services.frames import encode_png
+    from workers import synthetic
+
+    pose = dict(ee_position=(0.4, 0.0, 0.4), ee_orientation=(1.0, 0.0, 0.0, 0.0),
+                joint_positions=(0.0, -0.5, 0.0, -2.0, 0.0, 1.6, 0.8), gripper_width=0.08)
+
+    def snapshot(seed):
+        if seed is None:
+            return store.Snapshot(**pose)
+        frame, _ = synthetic.hover_frame(seed=seed)
+        return store.Snapshot(**pose, png=encode_png(frame), width=frame.shape[1], height=frame.shape[0])
+
+    def make(database, seed: int = 0, hover_frame: bool = True, name: str = "pick"):
+        with database.session() as session:
+            demo = store.create_demonstration(session, name)
+            move = store.add_step(session, demo.id, "move", snapshot(seed if hover_frame else None))
+            pick = store.add_step(session, demo.id, "pick", snapshot(None))
+            return demo.id, move.id, pick.id
+
+    make.snapshot = snapshot
+    return make

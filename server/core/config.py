@@ -26,6 +26,14 @@ class Settings(BaseSettings):
     """SQLAlchemy URL; defaults to a SQLite file in ``data_dir``."""
     redis_url: str | None = None
     """Redis for the task queue when scaling out; ``None`` uses the embedded SQLite queue."""
+    queue_name: str = Field("cobot", min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
+    """Name of the training task queue (workers and servers sharing a Redis use the same one)."""
+    embedded_worker: bool = True
+    """``cobot serve`` runs a training consumer itself; false: only ``cobot worker`` trains."""
+    training_workers: int = Field(1, ge=1, le=64)
+    """Training runs at once per consumer (each in a process of its own)."""
+    training_stale_after_s: float = Field(30.0, ge=1.0, le=3600.0)
+    """A running training run whose heartbeat is older than this is re-queued (its worker died)."""
     viser_port: int = Field(8080, ge=1, le=65535)
     camera_width: int = Field(640, ge=64, le=1920)
     camera_height: int = Field(480, ge=48, le=1080)

@@ -140,3 +140,39 @@ class ReplayRun(Base):
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+
+RUN_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+ACTIVE_RUN_STATUSES = ("queued", "running")
+
+
+class TrainingRun(Base):
+    """Training of one pick step's GraspNet. The row is the truth about the run: a worker claims
+    it, writes progress, a heartbeat and checkpoints to it, and stops when it is cancelled here."""
+
+    __tablename__ = "training_runs"
+    __table_args__ = (
+        CheckConstraint("status IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')",
+                        name="status"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    step_id: Mapped[int] = mapped_column(ForeignKey("steps.id", ondelete="CASCADE"), index=True)
+    status: Mapped[str] = mapped_column(String(16), default="queued", index=True)
+    config: Mapped[dict] = mapped_column(JSON)
+    """The validated training configuration (hyper-parameters and network sizes)."""
+    iteration: Mapped[int] = mapped_column(Integer, default=0)
+    total_iterations: Mapped[int] = mapped_column(Integer)
+    loss_curve: Mapped[list[float]] = mapped_column(JSON, default=list)
+    """Loss of iterations 1, 2, ... up to ``iteration``."""
+    metrics: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    checkpoint: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    """The latest GraspNet state_dict (``workers.graspnet.state_dict_to_bytes``)."""
+    checkpoint_iteration: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    optimizer_state: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    worker_id: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)

@@ -1,0 +1,149 @@
+"""Training runs in the database, executed in the test's process (no queue), on SQLite and
+PostgreSQL."""
+
+from __future__ import annotations
+
+import threading
+import time
+from datetime import timedelta
+
+import pytest
+from pydantic import ValidationError
+from sqlalchemy import update
+
+from server.db.database import Database
+from server.db.models import TrainingRun, utcnow
+from server.services import demonstrations as store
+from workers import runs
+from workers.graspnet import GraspNet, state_dict_from_bytes
+
+
+@pytest.fixture
+def database(database_url):
+    db = Database.open(database_url)
+    yield db
+    db.dispose()
+
+
+def _run(database, run_id) -> TrainingRun:
+    with database.session() as session:
+        return runs.get_run(session, run_id)
+
+
+def test_a_short_run_stores_loadable_weights_metrics_and_the_loss_curve(database, pick_demonstration,
+                                                                        tiny_training):
+    _, _, pick = pick_demonstration(database)
+    pick_demonstration(database, seed=1, name="other")  # its hover frame becomes a negative
+    with database.session() as session:
+        run = runs.create_run(session, pick, tiny_training)
+    assert run.status == "queued" and run.total_iterations == 20
+
+    assert runs.execute_run(database.url, run.id, "test-worker") == "succeeded"
+
+    done = _run(database, run.id)
+    assert done.status == "succeeded" and done.worker_id == "test-worker"
+    assert done.iteration == done.checkpoint_iteration == 20
+    assert len(done.loss_curve) == 20
+    assert {"q_accuracy", "angle_error_rad"} <= set(done.metrics)
+    assert done.started_at is not None and done.finished_at is not None and done.error is None
+    GraspNet().load_state_dict(state_dict_from_bytes(done.checkpoint))
+    with database.session() as session:
+        assert runs.latest_weights(session, pick) == done.checkpoint
+
+
+def test_examples_are_extra_positives(database, pick_demonstration, tiny_training):
+    demo, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        store.add_example(session, demo, pick, pick_demonstration.snapshot(3))
+        step = session.get(runs.Step, pick)
+        data = runs.load_training_data(session, step)
+    assert len(data.hover_frames) == 2 and data.negative_frames == []
+
+
+def test_a_run_is_refused_for_a_move_step_or_a_pick_without_hover_frame(database, pick_demonstration):
+    _, move, _ = pick_demonstration(database)
+    _, _, blind_pick = pick_demonstration(database, hover_frame=False)
+    with database.session() as session:
+        with pytest.raises(runs.RunRefused, match="only pick steps"):
+            runs.create_run(session, move)
+        with pytest.raises(runs.RunRefused, match="no hover frame"):
+            runs.create_run(session, blind_pick)
+        with pytest.raises(runs.RunNotFound):
+            runs.create_run(session, 999_999)
+
+
+def test_a_bad_config_names_the_field(database, pick_demonstration):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session, pytest.raises(ValidationError, match="iterations"):
+        runs.create_run(session, pick, {"iterations": -3})
+
+
+def test_a_second_active_run_for_a_step_is_a_conflict(database, pick_demonstration, tiny_training):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        runs.create_run(session, pick, tiny_training)
+        with pytest.raises(runs.RunConflict, match="already has an active"):
+            runs.create_run(session, pick, tiny_training)
+
+
+def test_only_one_worker_can_claim_a_run(database, pick_demonstration, tiny_training):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        run = runs.create_run(session, pick, tiny_training)
+        assert runs.claim_run(session, run.id, "a")
+        assert not runs.claim_run(session, run.id, "b")
+    # a silent worker's run can be taken over
+    with database.transaction() as session:
+        session.execute(update(TrainingRun).where(TrainingRun.id == run.id)
+                        .values(heartbeat_at=utcnow() - timedelta(seconds=120)))
+    with database.session() as session:
+        assert runs.claim_run(session, run.id, "b")
+    assert _run(database, run.id).worker_id == "b"
+
+
+def test_cancelling_stops_a_running_run_within_a_second(database, pick_demonstration):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        run = runs.create_run(session, pick, {"iterations": 100_000, "batch_size": 8})
+    outcome = {}
+    worker = threading.Thread(target=lambda: outcome.update(
+        status=runs.execute_run(database.url, run.id, "w")))
+    worker.start()
+    deadline = time.monotonic() + 60
+    while _run(database, run.id).iteration < 5 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    with database.session() as session:
+        assert runs.cancel_run(session, run.id).status == "cancelled"
+    cancelled_at = time.monotonic()
+    worker.join(timeout=10)
+    assert not worker.is_alive() and time.monotonic() - cancelled_at < 1.5
+    assert outcome["status"] == "stopped"
+    after = _run(database, run.id)
+    assert after.status == "cancelled" and after.finished_at is not None
+    with database.session() as session, pytest.raises(runs.RunConflict, match="already cancelled"):
+        runs.cancel_run(session, run.id)
+
+
+def test_a_run_resumes_from_its_checkpoint(database, pick_demonstration, tiny_training):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        run = runs.create_run(session, pick, tiny_training)
+    # a worker that goes away after its first checkpoint, leaving the run running
+    gone = threading.Event()
+
+    def abandon() -> bool:
+        return _run(database, run.id).checkpoint_iteration is not None or gone.is_set()
+
+    assert runs.execute_run(database.url, run.id, "first", abandon=abandon) == "stopped"
+    half = _run(database, run.id)
+    assert half.status == "running" and half.checkpoint_iteration == 10
+    with database.session() as session:
+        assert runs.requeue_stale_runs(session, stale_after_s=3600) == []
+        time.sleep(0.2)
+        assert runs.requeue_stale_runs(session, stale_after_s=0.1) == [run.id]
+    assert _run(database, run.id).status == "queued"
+
+    assert runs.execute_run(database.url, run.id, "second") == "succeeded"
+    done = _run(database, run.id)
+    assert done.worker_id == "second" and done.iteration == 20 and len(done.loss_curve) == 20
+    assert done.loss_curve[:10] == half.loss_curve[:10]

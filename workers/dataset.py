@@ -1,0 +1,426 @@
+"""Training samples from a pick step's hover frame(s) (seed 001, section 4.1).
+
+* Positives: 128x128 crops at the frame centre (where the operator put the object; moved by up
+  to ``positive_shift`` px, as the object will rarely sit exactly on a map cell at replay),
+  rotated by a random angle, label ``Q = 1`` and the angle ``Phi``; from the step's hover frame
+  and its extra examples alike.
+* Negatives (``Q = 0``; their angle is meaningless and masked out of the angle loss):
+  - rotated crops anywhere in the same frames whose centre is at least ``negative_min_offset``
+    (default 32 px, two map cells) from the frame centre along x or y: most show table only, a few
+    show the object well off-centre, which is what makes the heat map peak on the cell over the
+    object rather than on a plateau around it;
+  - "hard" negatives, once the trainer hands in the current heat maps
+    (:meth:`SampleGenerator.update_hard_negatives`): crops at the cells that currently score
+    highest outside the centre. The controller follows the argmax of the map, so one distractor
+    window that scores higher than the object ruins a replay, yet uniform sampling shows such a
+    window in well under 1 % of the negatives;
+  - centre crops of other demonstrations' pick steps (``negatives_from``): objects to ignore.
+* Context swap (off by default): for ``context_swap_fraction`` of the samples the surroundings
+  outside a random disc are replaced by a crop from elsewhere, as the table around the object,
+  which turns with each rotated positive, is an easier cue for the angle than the object itself.
+  On the synthetic scene it did not make the angle of a moved object better, and a small disc
+  cut off what sets the object apart from a look-alike distractor, so it stays an option.
+* Brightness, contrast and saturation jitter on every sample.
+
+Every mini-batch is fresh: :meth:`SampleGenerator.generate` draws new crops from the frames in one
+batched ``grid_sample`` per source frame and jitters them with one batched colour-matrix product,
+so there is no Python loop over samples.
+
+Angle labels. The crop's content is turned counter-clockwise on the displayed image by ``theta``
+(the same sense as ``cv2.getRotationMatrix2D`` with a positive angle), i.e. the object appears
+turned by ``theta`` relative to the demonstration, and the gripper must turn by the same angle to
+meet it (see :mod:`workers.graspnet` for the convention). ``theta`` is drawn from
+[-max_rotation, max_rotation] (default the full circle: objects are placed at up to +-160 deg, and
+Q must recognise the object at any orientation). The label is ``Phi = clamp(theta, -pi/4, pi/4)``
+as in the paper: beyond +-45 deg it saturates and tells the controller only which way to turn,
+at full speed, until the object is within +-45 deg, from where the angle is read precisely; the
+controller converges to the demonstrated orientation from anywhere in (-180, 180) deg, which is
+why the paper limits placements to +-160 deg. With ``symmetric_gripper=True``, ``theta`` is first
+wrapped to (-90, 90] deg (a parallel gripper grasps the same after a half turn), so the robot never
+turns more than 90 deg; only right when the grasp is at the object's centre, because a half turn
+moves an off-centre grasp point to the other side of the object.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Sequence
+
+import cv2
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+from torch.nn import functional as F
+
+from workers.graspnet import CROP, PHI_LIMIT, STRIDE, cell_to_pixel, map_size
+
+LUMA = (0.299, 0.587, 0.114)
+KIND_POSITIVE, KIND_NEGATIVE, KIND_OTHER_DEMO, KIND_HARD_NEGATIVE = 0, 1, 2, 3
+
+
+class SampleConfig(BaseModel):
+    """How samples are drawn; part of a training run's config."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    max_rotation: float = Field(math.pi, ge=0.0, le=math.pi,
+                                description="positives are rotated by up to this angle either way (rad)")
+    symmetric_gripper: bool = Field(False, description="wrap rotations to (-pi/2, pi/2] before "
+                                    "clamping the label (grasp after a half turn)")
+    positive_fraction: float = Field(0.5, gt=0.0, lt=1.0, description="share of positives per batch")
+    other_demo_fraction: float = Field(0.25, ge=0.0, le=1.0, description="share of the negatives "
+                                       "taken from other demonstrations' frames, when there are any")
+    positive_shift: float = Field(4.0, ge=0.0, le=32.0, description="positives' centres move up to "
+                                  "this many pixels either way (the map has a cell every 16 px)")
+    negative_min_offset: float = Field(32.0, ge=16.0, le=512.0, description="a negative's centre is "
+                                       "at least this many pixels (two map cells) from the frame "
+                                       "centre along x or y")
+    hard_negative_fraction: float = Field(0.25, ge=0.0, le=1.0, description="share of the hover "
+                                          "frames' negatives drawn where the current heat map of "
+                                          "the hover frame is high (once the trainer supplies it)")
+    context_swap_fraction: float = Field(0.0, ge=0.0, le=1.0, description="share of the samples "
+                                         "whose surroundings, outside a disc of context_radius, are "
+                                         "replaced by a crop from elsewhere in the frame (off by "
+                                         "default: it cuts off the parts of an object that set it "
+                                         "apart from look-alikes)")
+    context_radius: tuple[float, float] = Field((24.0, 64.0), description="the kept disc's radius "
+                                                "is drawn from this range (px)")
+    brightness: float = Field(0.25, ge=0.0, lt=1.0, description="brightness factor in 1 +- this")
+    contrast: float = Field(0.25, ge=0.0, lt=1.0, description="contrast factor in 1 +- this")
+    saturation: float = Field(0.25, ge=0.0, le=1.0, description="saturation factor in 1 +- this")
+
+
+    @field_validator("context_radius")
+    @classmethod
+    def _radius_range(cls, value: tuple[float, float]) -> tuple[float, float]:
+        low, high = value
+        if not 8.0 <= low <= high <= CROP / math.sqrt(2):
+            raise ValueError(f"need 8 <= low <= high <= {CROP / math.sqrt(2):.1f}, got {value}")
+        return value
+
+
+class Samples(NamedTuple):
+    images: torch.Tensor     # N x 3 x 128 x 128 float in [0, 1]
+    quality: torch.Tensor    # N, 1.0 for positives, 0.0 for negatives
+    angle: torch.Tensor      # N, Phi label in [-pi/4, pi/4] (0 for negatives: masked out)
+    positive: torch.Tensor   # N bool
+    rotation: torch.Tensor   # N, theta actually applied (rad)
+    centre: torch.Tensor     # N x 2, crop centre (x, y) in its source frame's pixels
+    kind: torch.Tensor       # N long: KIND_POSITIVE, KIND_NEGATIVE, KIND_OTHER_DEMO, KIND_HARD_NEGATIVE
+    source: torch.Tensor     # N long: index into hover frames, then negatives_from
+    swapped: torch.Tensor    # N bool: surroundings replaced (context swap)
+
+
+def angle_label(theta: torch.Tensor, symmetric_gripper: bool = False) -> torch.Tensor:
+    """The Phi label for a crop rotated by ``theta``: wrapped to (-pi, pi] (or (-pi/2, pi/2] for a
+    symmetric gripper), then clamped to [-pi/4, pi/4]."""
+    period = math.pi if symmetric_gripper else 2 * math.pi
+    wrapped = theta - period * torch.floor((theta + period / 2) / period)
+    return wrapped.clamp(-PHI_LIMIT, PHI_LIMIT)
+
+
+def _as_frame(frame: np.ndarray, what: str) -> torch.Tensor:
+    array = np.asarray(frame)
+    if array.ndim != 3 or array.shape[2] != 3 or array.dtype != np.uint8:
+        raise ValueError(f"{what}: expected an RGB uint8 H x W x 3 frame, got {array.dtype} {array.shape}")
+    if array.shape[0] < CROP or array.shape[1] < CROP:
+        raise ValueError(f"{what}: frame {array.shape[1]}x{array.shape[0]} is smaller than {CROP}x{CROP}")
+    return torch.from_numpy(np.ascontiguousarray(array)).permute(2, 0, 1).unsqueeze(0).float().div_(255.0)
+
+
+def _frames(frames) -> list[np.ndarray]:
+    if isinstance(frames, np.ndarray) and frames.ndim == 3:
+        return [frames]
+    return list(frames)
+
+
+_BASE = (torch.arange(CROP, dtype=torch.float32) * 2 + 1) / CROP - 1  # pixel centres in [-1, 1]
+_RADIUS = torch.hypot(_BASE.view(1, CROP), _BASE.view(CROP, 1)) * (CROP / 2)  # px from the centre
+_FEATHER = 8.0  # px over which a context swap blends
+
+
+def _affine_grid(theta: torch.Tensor) -> torch.Tensor:
+    """``F.affine_grid(theta, (N, 3, 128, 128), align_corners=False)`` as two broadcast sums, which
+    is about twice as fast as its batched matrix product on 3-vectors."""
+    n = len(theta)
+    grid = torch.empty(n, CROP, CROP, 2)
+    xs, ys = _BASE.view(1, 1, CROP), _BASE.view(1, CROP, 1)
+    for k in range(2):
+        a, b, c = (theta[:, k, j].view(n, 1, 1) for j in range(3))
+        torch.add(a * xs + c, b * ys, out=grid[..., k])
+    return grid
+
+
+class SampleGenerator:
+    """Draws labelled, augmented crops from a step's hover frames.
+
+    ``hover_frames``: the step's hover frame, then its extra examples (RGB uint8 H x W x 3, the
+    object centred). ``negatives_from``: hover frames of other demonstrations' pick steps.
+    """
+
+    def __init__(self, hover_frames: Sequence[np.ndarray] | np.ndarray,
+                 negatives_from: Sequence[np.ndarray] = (), config: SampleConfig | None = None) -> None:
+        self.config = config or SampleConfig()
+        hover = _frames(hover_frames)
+        others = _frames(negatives_from)
+        if not hover:
+            raise ValueError("hover_frames: need at least one hover frame")
+        self.sources = [_as_frame(f, f"hover_frames[{i}]") for i, f in enumerate(hover)] + \
+                       [_as_frame(f, f"negatives_from[{i}]") for i, f in enumerate(others)]
+        self.hover_count = len(hover)
+        self.other_count = len(others)
+        self.sizes = torch.tensor([[s.shape[3], s.shape[2]] for s in self.sources], dtype=torch.float32)
+        self.hard_negative_maps: list[torch.Tensor | None] | None = None
+        # context-swap backgrounds come from a whole crop away from the object where there is room
+        room = min(max(w - CROP, h - CROP) / 2 for w, h in self.sizes[:self.hover_count].tolist())
+        self.background_offset = max(self.config.negative_min_offset, min(float(CROP), room))
+        d = self.config.negative_min_offset
+        for i in range(self.hover_count):
+            w, h = self.sizes[i].tolist()
+            if (w - CROP) / 2 < d and (h - CROP) / 2 < d:
+                raise ValueError(f"hover_frames[{i}]: a {int(w)}x{int(h)} frame leaves no room for "
+                                 f"negatives {d:g} px from its centre (negative_min_offset)")
+
+    def update_hard_negatives(self, q_maps: Sequence[np.ndarray | torch.Tensor]) -> None:
+        """Hand in the current model's Q map of every hover frame (h x w each). From then on a
+        ``hard_negative_fraction`` of the hover frames' negatives is drawn at cells outside the
+        centre region with a probability proportional to their Q: the windows that would win the
+        heat map's argmax over the object at replay (a distractor of the object's colour, the
+        object seen half off-centre) are seen far more often than uniform sampling would show
+        them, though they make up a tiny share of the frame."""
+        if len(q_maps) != self.hover_count:
+            raise ValueError(f"q_maps: expected {self.hover_count} maps, one per hover frame, got {len(q_maps)}")
+        d = self.config.negative_min_offset
+        maps: list[torch.Tensor | None] = []
+        for i, q in enumerate(q_maps):
+            q = torch.as_tensor(np.asarray(q, dtype=np.float32)).squeeze()
+            w, h = self.sizes[i].tolist()
+            if tuple(q.shape) != map_size(int(h), int(w)):
+                raise ValueError(f"q_maps[{i}]: shape {tuple(q.shape)} is not the {map_size(int(h), int(w))} "
+                                 f"map of a {int(w)}x{int(h)} frame")
+            rows, cols = torch.meshgrid(torch.arange(q.shape[0]), torch.arange(q.shape[1]), indexing="ij")
+            x, y = cell_to_pixel(rows.float(), cols.float())
+            eligible = torch.maximum((x - (w - 1) / 2).abs(), (y - (h - 1) / 2).abs()) >= d
+            if not eligible.any():
+                maps.append(None)
+                continue
+            # mostly in proportion to Q, a tenth spread evenly (a flat map of zeros is still usable)
+            q = q.clamp(0, 1) * eligible
+            weight = 0.1 * eligible / eligible.sum() + (0.9 * q / q.sum() if q.sum() > 0 else 0.9 * eligible / eligible.sum())
+            maps.append(weight.flatten())
+        self.hard_negative_maps = maps
+
+    def _hard_negative_centres(self, source: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+        """Cells drawn from the hard-negative maps, moved by up to half a cell; a move that would
+        bring the centre into the centre region is mirrored."""
+        result = torch.empty(len(source), 2)
+        for index in torch.unique(source).tolist():
+            rows = (source == index).nonzero().squeeze(1)
+            weights = self.hard_negative_maps[index]
+            w, h = self.sizes[index].tolist()
+            map_w = map_size(int(h), int(w))[1]
+            cell = torch.multinomial(weights, len(rows), replacement=True, generator=g)
+            x, y = cell_to_pixel((cell // map_w).float(), (cell % map_w).float())
+            result[rows] = torch.stack([x, y], 1)
+        centre = (self.sizes[source] - 1) / 2
+        shift = (torch.rand(len(source), 2, generator=g) * 2 - 1) * (STRIDE / 2)
+        moved = result + shift
+        d = self.config.negative_min_offset
+        inside = ((moved - centre).abs() < d).all(1)
+        if inside.any():
+            # mirror the shift on the axis along which the cell itself lies outside the region
+            away = torch.sign(result - centre)
+            axis = (result - centre).abs().argmax(1)
+            fixed = shift.clone()
+            pick = torch.arange(len(source))
+            fixed[pick, axis] = shift[pick, axis].abs() * away[pick, axis]
+            moved[inside] = result[inside] + fixed[inside]
+        half = (CROP - 1) / 2
+        return torch.minimum(torch.maximum(moved, torch.full_like(moved, half)), self.sizes[source] - 1 - half)
+
+    # -- drawing sample parameters --------------------------------------------------------
+
+    def _uniform(self, n: int, low: float, high: float, g: torch.Generator) -> torch.Tensor:
+        return torch.rand(n, generator=g) * (high - low) + low
+
+    def _negative_centres(self, source: torch.Tensor, g: torch.Generator,
+                          min_offset: float | None = None) -> torch.Tensor:
+        """Uniform over the positions of a whole 128 window in the frame, outside the box of
+        half-width ``min_offset`` (default ``negative_min_offset``) around the centre (rejection
+        sampling, vectorised)."""
+        n = len(source)
+        half = (CROP - 1) / 2
+        size = self.sizes[source]                        # n x 2 (w, h)
+        centre = (size - 1) / 2
+        result = torch.empty(n, 2)
+        todo = torch.arange(n)
+        d = self.config.negative_min_offset if min_offset is None else min_offset
+        while len(todo):
+            low, span = half, size[todo] - 1 - 2 * half  # window centres in [63.5, side - 64.5]
+            xy = low + torch.rand(len(todo), 2, generator=g) * span
+            outside = ((xy - centre[todo]).abs() >= d).any(1)
+            result[todo[outside]] = xy[outside]
+            todo = todo[~outside]
+        return result
+
+    def _parameters(self, n: int, n_positive: int, g: torch.Generator):
+        c = self.config
+        n_negative = n - n_positive
+        n_other = int(round(n_negative * c.other_demo_fraction)) if self.other_count else 0
+        n_self = n_negative - n_other
+        n_hard = int(round(n_self * c.hard_negative_fraction)) if self.hard_negative_maps else 0
+        kind = torch.cat([torch.full((n_positive,), KIND_POSITIVE), torch.full((n_self - n_hard,), KIND_NEGATIVE),
+                          torch.full((n_hard,), KIND_HARD_NEGATIVE),
+                          torch.full((n_other,), KIND_OTHER_DEMO)]).long()
+        source = torch.cat([
+            torch.randint(self.hover_count, (n_positive + n_self,), generator=g),
+            self.hover_count + torch.randint(max(self.other_count, 1), (n_other,), generator=g),
+        ])
+        hard = kind == KIND_HARD_NEGATIVE
+        if hard.any():
+            # frames whose map is all centre region (None) fall back to uniform negatives
+            usable = torch.tensor([self.hard_negative_maps[int(i)] is not None for i in source[hard]])
+            kind[hard.nonzero().squeeze(1)[~usable]] = KIND_NEGATIVE
+            hard = kind == KIND_HARD_NEGATIVE
+        size = self.sizes[source]
+        centre = (size - 1) / 2 + (torch.rand(n, 2, generator=g) * 2 - 1) * c.positive_shift
+        negative = kind == KIND_NEGATIVE
+        if negative.any():
+            centre[negative] = self._negative_centres(source[negative], g)
+        if hard.any():
+            centre[hard] = self._hard_negative_centres(source[hard], g)
+        rotation = self._uniform(n, -math.pi, math.pi, g)
+        rotation[:n_positive] = self._uniform(n_positive, -c.max_rotation, c.max_rotation, g)
+        return kind, source, centre, rotation
+
+    # -- rendering ----------------------------------------------------------------------
+
+    def _crops(self, source: torch.Tensor, centre: torch.Tensor, rotation: torch.Tensor) -> torch.Tensor:
+        """Rotated crops, one ``affine_grid`` + ``grid_sample`` per source frame."""
+        n = len(source)
+        cos, sin = torch.cos(rotation), torch.sin(rotation)
+        w, h = self.sizes[source].unbind(1)
+        # Output (u, v) around the crop centre samples the source at centre + R(theta) (u, v),
+        # which turns the content counter-clockwise on screen (y down) by theta.
+        theta = torch.empty(n, 2, 3)
+        theta[:, 0, 0] = CROP * cos / w
+        theta[:, 0, 1] = -CROP * sin / w
+        theta[:, 0, 2] = (2 * centre[:, 0] + 1) / w - 1
+        theta[:, 1, 0] = CROP * sin / h
+        theta[:, 1, 1] = CROP * cos / h
+        theta[:, 1, 2] = (2 * centre[:, 1] + 1) / h - 1
+        images = None
+        for index in torch.unique(source).tolist():
+            rows = (source == index).nonzero().squeeze(1)
+            grid = _affine_grid(theta[rows])
+            image = self.sources[index]
+            crops = F.grid_sample(image.expand(len(rows), -1, -1, -1), grid, mode="bilinear",
+                                  padding_mode="reflection", align_corners=False)
+            if len(rows) == n:
+                return crops
+            if images is None:
+                images = torch.empty(n, 3, CROP, CROP)
+            images[rows] = crops
+        return images
+
+    def _swap_context(self, images: torch.Tensor, kind: torch.Tensor, centre: torch.Tensor,
+                      source: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+        """Replace the surroundings of a share of the samples by those of crops from far from the
+        centre. A positive's surroundings turn with it, so without this the table texture around
+        the object is the easiest cue for the angle (and for Q), and neither carries over to a
+        spot on the table the object was moved to. Negatives get the same treatment, so the soft
+        seam is no cue either. The new surroundings are the batch's own far negatives (already
+        rendered, so this costs no sampling); in place; returns the mask of samples changed."""
+        n = len(images)
+        swapped = torch.rand(n, generator=g) < self.config.context_swap_fraction
+        rows = swapped.nonzero().squeeze(1)
+        if not len(rows):
+            return swapped
+        size = self.sizes[source]
+        offset = (centre - (size - 1) / 2).abs().max(1).values
+        donors = ((kind == KIND_NEGATIVE) & (offset >= self.background_offset)).nonzero().squeeze(1)
+        if len(donors):
+            background = images[donors[torch.randint(len(donors), (len(rows),), generator=g)]]
+        else:  # a batch without far negatives: render some
+            where = torch.randint(self.hover_count, (len(rows),), generator=g)
+            background = self._crops(where, self._negative_centres(where, g, self.background_offset),
+                                     (torch.rand(len(rows), generator=g) * 2 - 1) * math.pi)
+        low, high = self.config.context_radius
+        radius = low + torch.rand(len(rows), generator=g) * (high - low)
+        keep = ((radius.view(-1, 1, 1, 1) - _RADIUS) / _FEATHER + 0.5).clamp_(0.0, 1.0)
+        images[rows] = torch.lerp(background, images[rows], keep)
+        return swapped
+
+    def jitter(self, images: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+        """Brightness, contrast and saturation jitter as one per-sample 3x3 colour matrix plus
+        offset (all three are linear in the pixel values), then clipping."""
+        c = self.config
+        n = len(images)
+        b = 1 + (torch.rand(n, generator=g) * 2 - 1) * c.brightness
+        k = 1 + (torch.rand(n, generator=g) * 2 - 1) * c.contrast
+        s = 1 + (torch.rand(n, generator=g) * 2 - 1) * c.saturation
+        luma = torch.tensor(LUMA)
+        # saturation: gray + s (x - gray); contrast: around the crop's mean gray; brightness: scale
+        matrix = (s.view(n, 1, 1) * torch.eye(3) + (1 - s).view(n, 1, 1) * luma.view(1, 1, 3))
+        matrix = matrix * (b * k).view(n, 1, 1)
+        mean_gray = (images[:, :, ::8, ::8].mean((2, 3)) * luma).sum(1)   # a sparse grid is plenty
+        offset = (b * (1 - k) * mean_gray).view(n, 1, 1)
+        jittered = torch.bmm(matrix, images.reshape(n, 3, -1)).add_(offset)
+        return jittered.view_as(images).clamp_(0.0, 1.0)
+
+    def generate(self, n: int, generator: torch.Generator, n_positive: int | None = None,
+                 jitter: bool = True) -> Samples:
+        """``n`` fresh samples (``n_positive`` of them positive; default ``positive_fraction``)."""
+        if n < 1:
+            raise ValueError(f"n: need at least one sample, got {n}")
+        if n_positive is None:
+            n_positive = min(n, max(1, int(round(n * self.config.positive_fraction)))) if n > 1 else 1
+        kind, source, centre, rotation = self._parameters(n, n_positive, generator)
+        images = self._crops(source, centre, rotation)
+        swapped = self._swap_context(images, kind, centre, source, generator)
+        if jitter:
+            images = self.jitter(images, generator)
+        positive = kind == KIND_POSITIVE
+        label = torch.where(positive, angle_label(rotation, self.config.symmetric_gripper), torch.zeros(n))
+        return Samples(images, positive.float(), label, positive, rotation, centre, kind, source, swapped)
+
+
+# --- the paper's Figure 4 -----------------------------------------------------------------
+
+_BORDER = {KIND_POSITIVE: (40, 200, 40), KIND_NEGATIVE: (220, 40, 40), KIND_OTHER_DEMO: (240, 150, 0),
+           KIND_HARD_NEGATIVE: (200, 40, 200)}
+
+
+def _tiles(samples: Samples, columns: int, gap: int) -> np.ndarray:
+    images = (samples.images.permute(0, 2, 3, 1).clamp(0, 1) * 255).round().to(torch.uint8).numpy()
+    rows = max(1, math.ceil(len(images) / columns))
+    tile = CROP + 2 * gap
+    canvas = np.full((rows * tile, columns * tile, 3), 255, np.uint8)
+    for i, image in enumerate(images):
+        r, col = divmod(i, columns)
+        y, x = r * tile, col * tile
+        canvas[y:y + tile, x:x + tile] = _BORDER[int(samples.kind[i])]
+        canvas[y + gap:y + gap + CROP, x + gap:x + gap + CROP] = image
+        if samples.positive[i]:
+            # the angle label as a tick through the centre, counter-clockwise on screen
+            phi = float(samples.angle[i])
+            dx, dy = 40 * math.cos(phi), -40 * math.sin(phi)
+            cx, cy = x + gap + CROP / 2, y + gap + CROP / 2
+            cv2.line(canvas, (int(cx - dx), int(cy - dy)), (int(cx + dx), int(cy + dy)), (255, 255, 0), 2)
+    return canvas
+
+
+def preview_grid(generator: SampleGenerator, n: int = 8, seed: int = 0, columns: int = 8,
+                 gap: int = 3) -> np.ndarray:
+    """An RGB uint8 image of ``n`` positives (green border, yellow tick = angle label) above
+    ``n`` negatives (red border; orange: centre crops of other demonstrations; magenta: drawn from
+    the heat map's false maxima)."""
+    if n < 1:
+        raise ValueError(f"n: need at least one sample per kind, got {n}")
+    g = torch.Generator().manual_seed(seed)
+    samples = generator.generate(2 * n, g, n_positive=n)
+    positives = Samples(*(t[:n] for t in samples))
+    negatives = Samples(*(t[n:] for t in samples))
+    top, bottom = _tiles(positives, columns, gap), _tiles(negatives, columns, gap)
+    spacer = np.full((2 * gap, top.shape[1], 3), 255, np.uint8)
+    return np.concatenate([top, spacer, bottom])

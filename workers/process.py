@@ -1,0 +1,91 @@
+"""Training in a process of its own, so that the robot, the camera stream and the API of the
+process that runs the queue consumer stay responsive while a model trains.
+
+The parent hands the job to the child on its stdin (the database URL stays out of ``ps``). The
+child dies with its parent (``PR_SET_PDEATHSIG``, and a parent check at every iteration), so a
+killed worker leaves a run whose heartbeat goes stale, which is re-queued and resumes from its
+checkpoint.
+
+Usage (the child; the parent is :func:`train_in_child_process`)::
+
+    echo '{"database_url": "...", "run_id": 1, "worker_id": "w", "stale_after_s": 30}' \\
+        | python -m workers.process
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+
+log = logging.getLogger(__name__)
+
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: the parent check below still stops training
+        pass
+
+
+def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale_after_s: float,
+                           stopping: threading.Event | None = None) -> str:
+    """Run ``execute_run`` in a child process and wait for it. If ``stopping`` is set meanwhile,
+    end the child and give the run back to the queue: returns ``"released"`` then, else
+    ``"exited <code>"``."""
+    from server.db.database import Database
+    from workers.runs import release_run
+
+    job = json.dumps({"database_url": database_url, "run_id": run_id, "worker_id": worker_id,
+                      "stale_after_s": stale_after_s})
+    child = subprocess.Popen([sys.executable, "-m", "workers.process"], stdin=subprocess.PIPE)
+    try:
+        child.stdin.write(job.encode())
+        child.stdin.close()
+        while True:
+            try:
+                code = child.wait(timeout=0.2)
+                break
+            except subprocess.TimeoutExpired:
+                if stopping is not None and stopping.is_set():
+                    child.terminate()
+                    child.wait(timeout=10)
+                    database = Database(database_url)
+                    try:
+                        with database.session() as session:
+                            released = release_run(session, run_id, worker_id)
+                    finally:
+                        database.dispose()
+                    log.info("training run %d given back to the queue (consumer stopping)", run_id)
+                    return "released" if released else "stopped"
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    if code != 0:
+        log.error("the training process of run %d exited with %d", run_id, code)
+    return f"exited {code}"
+
+
+def main() -> int:
+    _die_with_parent()
+    parent = os.getppid()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    job = json.loads(sys.stdin.read())
+    from workers.runs import execute_run
+
+    status = execute_run(job["database_url"], int(job["run_id"]), job["worker_id"],
+                         float(job["stale_after_s"]), abandon=lambda: os.getppid() != parent)
+    log.info("training run %s: %s", job["run_id"], status)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

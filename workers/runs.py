@@ -1,0 +1,344 @@
+"""Training runs in the database: create a run for a pick step, execute it (claim, train, report),
+cancel it, find stale ones, and read the latest weights of a step. Plain functions that know
+nothing of the task queue, so a test, a queue task or a script can call them alike.
+
+The TrainingRun row is the truth. A worker claims a run with a conditional UPDATE (only a queued
+run, or a running one whose heartbeat is stale, can be claimed), and every later write is
+conditional on still owning it: a run that was cancelled or taken over by another worker stops
+its old worker at the next heartbeat (every half second).
+
+Usage::
+
+    with sessions() as session:
+        run = create_run(session, step_id, {"iterations": 200})
+    execute_run(database_url, run.id, worker_id="host/1234")
+    with sessions() as session:
+        weights = latest_weights(session, step_id)      # state_dict bytes, or None
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any, Callable, Mapping
+
+import cv2
+import numpy as np
+from sqlalchemy import func, select, update
+from sqlalchemy.orm import Session
+
+from server.db.engine import make_engine, make_session_factory
+from server.db.models import ACTIVE_RUN_STATUSES, Example, Step, TrainingRun, utcnow
+from workers.training import Checkpoint, TrainingConfig, train
+
+log = logging.getLogger(__name__)
+
+HEARTBEAT_S = 0.5
+"""How often a running run writes its progress and heartbeat, and looks for a cancellation."""
+STALE_AFTER_S = 30.0
+"""A running run whose heartbeat is older than this lost its worker."""
+MAX_NEGATIVE_FRAMES = 32
+"""Other demonstrations' hover frames used as negatives (the newest ones)."""
+
+
+class RunRefused(ValueError):
+    """The step cannot be trained (not a pick step, no hover frame)."""
+
+
+class RunConflict(Exception):
+    """The step already has a queued or running run, or the run is already over."""
+
+
+class RunNotFound(LookupError):
+    """No such step or run."""
+
+
+@dataclass
+class TrainingData:
+    hover_frames: list[np.ndarray]   # the step's hover frame, then its examples' frames
+    negative_frames: list[np.ndarray]
+
+
+# -- creating, cancelling, reading -------------------------------------------------------------
+
+
+def _decode(png: bytes) -> np.ndarray:
+    bgr = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError("a stored frame could not be decoded")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _hover_step(session: Session, step: Step) -> Step | None:
+    """The step before a pick step: the robot at p_hover, whose frame the network learns from."""
+    return session.scalar(select(Step).where(Step.demonstration_id == step.demonstration_id,
+                                             Step.position == step.position - 1))
+
+
+def check_trainable(session: Session, step: Step) -> Step:
+    """The hover step of ``step``; :class:`RunRefused` saying why if ``step`` cannot be trained."""
+    if step.action != "pick":
+        raise RunRefused(f"step {step.id} is a {step.action!r} step: only pick steps have a "
+                         "grasp network to train")
+    hover = _hover_step(session, step)
+    if hover is None or hover.frame_id is None:
+        raise RunRefused(f"pick step {step.id} has no hover frame to train from: the step before "
+                         "it must have a camera frame (record it again with the camera on)")
+    return hover
+
+
+def create_run(session: Session, step_id: int, config: TrainingConfig | Mapping[str, Any] | None = None,
+               ) -> TrainingRun:
+    """Queue a training run for a pick step (committed when this returns). Raises
+    :class:`RunNotFound`, :class:`RunRefused`, :class:`RunConflict` if the step has an active
+    run, and ``pydantic.ValidationError`` for a bad config."""
+    config = config if isinstance(config, TrainingConfig) else TrainingConfig.model_validate(config or {})
+    with session.begin():
+        # Lock the step: two requests must not both find "no active run" and both insert.
+        step = session.scalar(select(Step).where(Step.id == step_id).with_for_update())
+        if step is None:
+            raise RunNotFound(f"step {step_id} does not exist")
+        check_trainable(session, step)
+        active = session.scalar(select(TrainingRun.id).where(
+            TrainingRun.step_id == step_id, TrainingRun.status.in_(ACTIVE_RUN_STATUSES)))
+        if active is not None:
+            raise RunConflict(f"step {step_id} already has an active training run ({active}); "
+                              "cancel it first or wait for it to finish")
+        run = TrainingRun(step_id=step_id, status="queued", config=config.model_dump(mode="json"),
+                          iteration=0, total_iterations=config.iterations, loss_curve=[])
+        session.add(run)
+        session.flush()
+    return run
+
+
+def get_run(session: Session, run_id: int) -> TrainingRun:
+    run = session.get(TrainingRun, run_id)
+    if run is None:
+        raise RunNotFound(f"training run {run_id} does not exist")
+    return run
+
+
+def list_runs(session: Session, step_id: int | None = None, offset: int = 0,
+              limit: int = 50) -> tuple[list[TrainingRun], int]:
+    """Newest first, without the checkpoint bytes being needed by the caller."""
+    query = select(TrainingRun)
+    count = select(func.count(TrainingRun.id))
+    if step_id is not None:
+        query = query.where(TrainingRun.step_id == step_id)
+        count = count.where(TrainingRun.step_id == step_id)
+    rows = list(session.scalars(query.order_by(TrainingRun.id.desc()).offset(offset).limit(limit)))
+    return rows, session.scalar(count) or 0
+
+
+def cancel_run(session: Session, run_id: int) -> TrainingRun:
+    """Mark a queued or running run cancelled; its worker stops within a second.
+    :class:`RunConflict` if the run is already over."""
+    with session.begin():
+        now = utcnow()
+        result = session.execute(update(TrainingRun).where(
+            TrainingRun.id == run_id, TrainingRun.status.in_(ACTIVE_RUN_STATUSES))
+            .values(status="cancelled", finished_at=now))
+        run = get_run(session, run_id)
+        if result.rowcount == 0:
+            raise RunConflict(f"training run {run_id} is already {run.status}")
+    return run
+
+
+def latest_weights(session: Session, step_id: int) -> bytes | None:
+    """The newest checkpoint of the step's newest run that has one (state_dict bytes), so the
+    smart controller can be tried while the model still trains; ``None`` if there is none."""
+    return session.scalar(select(TrainingRun.checkpoint).where(
+        TrainingRun.step_id == step_id, TrainingRun.checkpoint.is_not(None))
+        .order_by(TrainingRun.id.desc()).limit(1))
+
+
+def load_training_data(session: Session, step: Step) -> TrainingData:
+    hover = check_trainable(session, step)
+    positives = [_decode(hover.frame.png)]
+    examples = session.scalars(select(Example).where(Example.step_id == step.id).order_by(Example.id))
+    positives += [_decode(example.frame.png) for example in examples]
+    negatives = []
+    other_picks = session.scalars(select(Step).where(
+        Step.action == "pick", Step.demonstration_id != step.demonstration_id)
+        .order_by(Step.id.desc()).limit(MAX_NEGATIVE_FRAMES))
+    for pick in other_picks:
+        other_hover = _hover_step(session, pick)
+        if other_hover is not None and other_hover.frame is not None:
+            negatives.append(_decode(other_hover.frame.png))
+    return TrainingData(positives, negatives)
+
+
+# -- stale runs --------------------------------------------------------------------------------
+
+
+def requeue_stale_runs(session: Session, stale_after_s: float = STALE_AFTER_S) -> list[int]:
+    """Put running runs whose heartbeat is older than ``stale_after_s`` back to queued (their
+    worker died); the ids, for the caller to enqueue again. They resume from their checkpoint."""
+    stale_before = utcnow() - timedelta(seconds=stale_after_s)
+    with session.begin():
+        ids = list(session.scalars(select(TrainingRun.id).where(
+            TrainingRun.status == "running", TrainingRun.heartbeat_at < stale_before)))
+        if ids:
+            session.execute(update(TrainingRun).where(
+                TrainingRun.id.in_(ids), TrainingRun.status == "running",
+                TrainingRun.heartbeat_at < stale_before).values(status="queued", worker_id=None))
+    if ids:
+        log.warning("re-queued training runs %s: their workers stopped sending heartbeats", ids)
+    return ids
+
+
+def release_run(session: Session, run_id: int, worker_id: str) -> bool:
+    """Give a run this worker owns back to the queue (a worker shutting down); True if it did."""
+    with session.begin():
+        result = session.execute(update(TrainingRun).where(
+            TrainingRun.id == run_id, TrainingRun.worker_id == worker_id,
+            TrainingRun.status == "running").values(status="queued", worker_id=None))
+    return result.rowcount == 1
+
+
+# -- executing ---------------------------------------------------------------------------------
+
+
+def claim_run(session: Session, run_id: int, worker_id: str, stale_after_s: float = STALE_AFTER_S) -> bool:
+    """Atomically take a queued run, or a running one whose worker went silent."""
+    now = utcnow()
+    with session.begin():
+        result = session.execute(update(TrainingRun).where(
+            TrainingRun.id == run_id,
+            (TrainingRun.status == "queued") | ((TrainingRun.status == "running")
+                                                & (TrainingRun.heartbeat_at < now - timedelta(seconds=stale_after_s))))
+            .values(status="running", worker_id=worker_id, heartbeat_at=now, error=None,
+                    started_at=func.coalesce(TrainingRun.started_at, now)))
+    return result.rowcount == 1
+
+
+class _Reporter:
+    """Writes progress and the heartbeat every ``HEARTBEAT_S`` from a thread of its own, and
+    notices when the run is no longer this worker's (cancelled, or taken over)."""
+
+    def __init__(self, sessions, run_id: int, worker_id: str, curve: list[float], start: int,
+                 abandon: Callable[[], bool] | None) -> None:
+        self.sessions, self.run_id, self.worker_id = sessions, run_id, worker_id
+        self.curve = curve             # loss of iterations 1..iteration (appended to by training)
+        self.iteration = start
+        self.lost = threading.Event()  # the row is no longer ours: stop, write nothing more
+        self.abandon = abandon
+        self._done = threading.Event()
+        self._lock = threading.Lock()  # one write at a time from this worker
+        self._thread = threading.Thread(target=self._run, name=f"training-run-{run_id}", daemon=True)
+
+    def __enter__(self) -> "_Reporter":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        self._thread.join()
+
+    def _owned(self):
+        return update(TrainingRun).where(TrainingRun.id == self.run_id, TrainingRun.status == "running",
+                                         TrainingRun.worker_id == self.worker_id)
+
+    def write(self, **values) -> bool:
+        """A conditional write; False (and the run marked lost) if the run is not ours anymore."""
+        if self.lost.is_set():
+            return False
+        with self._lock, self.sessions() as session, session.begin():
+            result = session.execute(self._owned().values(heartbeat_at=utcnow(), **values))
+        if result.rowcount != 1:
+            log.info("training run %d was cancelled or taken over: stopping", self.run_id)
+            self.lost.set()
+        return not self.lost.is_set()
+
+    def progress(self) -> dict:
+        return {"iteration": self.iteration, "loss_curve": list(self.curve[:self.iteration])}
+
+    def _run(self) -> None:
+        while not self._done.wait(HEARTBEAT_S):
+            if self.abandon is not None and self.abandon():
+                self.lost.set()
+                return
+            try:
+                if not self.write(**self.progress()):
+                    return
+            except Exception:  # noqa: BLE001 - a database hiccup: try again at the next beat
+                log.exception("training run %d: could not write the heartbeat", self.run_id)
+
+    def should_stop(self) -> bool:
+        return self.lost.is_set() or (self.abandon is not None and self.abandon())
+
+
+def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: float = STALE_AFTER_S,
+                abandon: Callable[[], bool] | None = None) -> str | None:
+    """Claim run ``run_id`` and train it to the end, resuming from its checkpoint if it has one.
+    Returns the run's final status as this worker left it, or ``None`` if the run could not be
+    claimed (another worker has it, or it is over). ``abandon()`` returning True stops training
+    without touching the row (the worker is going away; the run goes stale and is re-queued)."""
+    engine = make_engine(database_url)
+    sessions = make_session_factory(engine)
+    try:
+        with sessions() as session:
+            if not claim_run(session, run_id, worker_id, stale_after_s):
+                log.info("training run %d not claimed by %s (taken or over)", run_id, worker_id)
+                return None
+        try:
+            with sessions() as session:
+                run = get_run(session, run_id)
+                step = session.get(Step, run.step_id)
+                data = load_training_data(session, step)
+                config = TrainingConfig.model_validate(run.config)
+                resume = None
+                if run.checkpoint is not None and run.optimizer_state is not None:
+                    done = run.checkpoint_iteration or 0
+                    curve = list(run.loss_curve or [])[:done]
+                    resume = (Checkpoint(done, run.checkpoint, run.optimizer_state, tuple(curve))
+                              if len(curve) == done else (done, run.checkpoint, run.optimizer_state))
+                    log.info("training run %d resumes from its checkpoint at iteration %d", run_id, done)
+        except Exception as exc:  # noqa: BLE001 - the run records why it failed
+            return _fail(sessions, run_id, worker_id, exc)
+
+        curve = list(resume[3]) if resume is not None and len(resume) == 4 else []
+        start = resume[0] if resume is not None else 0
+        if len(curve) != start:
+            curve = [None] * start  # resumed without a curve: the losses before it are unknown
+        with _Reporter(sessions, run_id, worker_id, curve, start, abandon) as reporter:
+            def on_progress(iteration: int, loss: float) -> None:
+                curve.append(loss)
+                reporter.iteration = iteration
+
+            def on_checkpoint(checkpoint: Checkpoint) -> None:
+                reporter.write(checkpoint=checkpoint.state_dict, optimizer_state=checkpoint.optimizer_state,
+                               checkpoint_iteration=checkpoint.iteration, **reporter.progress())
+
+            try:
+                result = train(data.hover_frames, config, data.negative_frames, on_progress=on_progress,
+                               on_checkpoint=on_checkpoint, should_stop=reporter.should_stop,
+                               resume_from=resume)
+            except Exception as exc:  # noqa: BLE001
+                return _fail(sessions, run_id, worker_id, exc)
+            if result.stopped:
+                return "stopped"  # cancelled, taken over, or abandoned: the row says which
+            metrics = dict(result.metrics)
+            metrics.update({f"train_{k}": v for k, v in result.timings.items()})
+            ok = reporter.write(status="succeeded", metrics=metrics, checkpoint=result.state_dict,
+                                optimizer_state=result.optimizer_state, checkpoint_iteration=result.iteration,
+                                iteration=result.iteration, loss_curve=curve[:result.iteration],
+                                finished_at=utcnow())
+            log.info("training run %d %s after %d iterations", run_id, "succeeded" if ok else "was lost",
+                     result.iteration)
+            return "succeeded" if ok else "stopped"
+    finally:
+        engine.dispose()
+
+
+def _fail(sessions, run_id: int, worker_id: str, exc: Exception) -> str:
+    log.exception("training run %d failed", run_id)
+    message = f"{type(exc).__name__}: {exc}"[:4000]
+    with sessions() as session, session.begin():
+        session.execute(update(TrainingRun).where(
+            TrainingRun.id == run_id, TrainingRun.worker_id == worker_id, TrainingRun.status == "running")
+            .values(status="failed", error=message, finished_at=utcnow(), heartbeat_at=utcnow()))
+    return "failed"
