@@ -20,7 +20,6 @@ port and measures, over HTTP:
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 
@@ -28,7 +27,7 @@ import httpx
 import numpy as np
 from tqdm import tqdm
 
-from server.bench.sim import machine_description
+from server.bench.common import machine_description, write_json
 from server.process import ServerProcess
 
 
@@ -97,8 +96,6 @@ def run(argv: list[str]) -> int:
         r = results[name]
         print(f"{name}: median {r['median_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms over {r['n']} "
               f"requests (target {target})")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+    write_json(args.json, results)
     return 0
 

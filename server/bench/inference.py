@@ -21,7 +21,6 @@ change the time; a seeded untrained network is used.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -30,7 +29,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from server.bench.train import load_average, machine_description
+from server.bench.common import machine_description, write_json
+
+from server.bench.train import load_average
 from workers.graspnet import GraspNet, best_grasp, frame_to_tensor, heat_map, prepare_for_inference
 
 
@@ -88,9 +89,7 @@ def run(argv: list[str]) -> int:
     finally:
         torch.set_num_threads(previous)
     report(results)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+    write_json(args.json, results)
     return 0
 
 

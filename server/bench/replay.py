@@ -20,7 +20,6 @@ for Joint), max and mean over each move, in millimetres.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import statistics
 import time
@@ -28,7 +27,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from server.bench.sim import machine_description
+from server.bench.common import machine_description, write_json
 from server.controllers import Outcome, StepContext, StepTarget, default_registry
 from server.controllers.motion import finish_step
 from sim_backend.robot import Pose
@@ -134,7 +133,5 @@ def run(argv: list[str]) -> int:
         print(f"{controller}: {r['succeeded']}/{r['runs']} in the bin; replay {r['wall_seconds']:.2f} s "
               f"(of which motion {r['motion_seconds']:.2f} s, the rest IK planning); tracking error max "
               f"{r['tracking_max_mm']:.2f} mm, mean {r['tracking_mean_mm']:.3f} mm")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+    write_json(args.json, results)
     return 0

@@ -21,9 +21,7 @@ Measures, on this machine:
 from __future__ import annotations
 
 import argparse
-import json
 import logging
-import platform
 import statistics
 import sys
 import threading
@@ -33,6 +31,7 @@ from typing import Callable
 import numpy as np
 from tqdm import tqdm
 
+from server.bench.common import machine_description, write_json
 from server.services.camera import CameraStream
 from sim_backend.robot import Pose, RobotError
 from sim_backend.sim_panda import SimPanda, SimPandaConfig, top_down_orientation
@@ -42,18 +41,6 @@ log = logging.getLogger(__name__)
 HOVER = Pose((0.5, 0.05, 0.33), top_down_orientation(0.0))
 SWEEP = [Pose((0.42, -0.12, 0.25), top_down_orientation(-0.6)),
          Pose((0.62, 0.22, 0.35), top_down_orientation(0.8))]
-
-
-def machine_description() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-        if names:
-            cpu = f"{names[0]} x {len(names)}"
-    except OSError:
-        pass
-    return f"{cpu}, Python {platform.python_version()}, {platform.system()} {platform.release()}"
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -210,9 +197,7 @@ def run(argv: list[str]) -> int:
     if "stream" in parts:
         results["stream_640x480"] = bench_stream(args.stream_seconds, args.fps, 640, 480, args.renderer)
     report(results)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+    write_json(args.json, results)
     return 0
 
 

@@ -18,7 +18,6 @@ moved and turned (error in map cells) and the angle read there.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import statistics
@@ -29,25 +28,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from server.bench.common import machine_description, write_json
+
 from workers import synthetic
 from workers.dataset import angle_label
 from workers.graspnet import best_grasp, heat_map, model_from_bytes, pixel_to_cell, prepare_for_inference
 from workers.training import TrainingConfig, train
-
-
-def machine_description() -> str:
-    import platform
-
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-        if names:
-            cpu = f"{names[0]} x {len(names)}"
-    except OSError:
-        pass
-    return (f"{cpu}, Python {platform.python_version()}, torch {torch.__version__}, "
-            f"{platform.system()} {platform.release()}")
 
 
 def load_average() -> list[float]:
@@ -127,9 +113,7 @@ def run(argv: list[str]) -> int:
         "angle_error_in_range_rad": median("angle_error_in_range_rad", "metrics"),
     }
     report(results)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+    write_json(args.json, results)
     return 0
 
 
