@@ -36,7 +36,7 @@ as in the paper: beyond +-45 deg it saturates and tells the controller only whic
 at full speed, until the object is within +-45 deg, from where the angle is read precisely; the
 controller converges to the demonstrated orientation from anywhere in (-180, 180) deg, which is
 why the paper limits placements to +-160 deg. With ``symmetric_gripper=True``, ``theta`` is first
-wrapped to (-90, 90] deg (a parallel gripper grasps the same after a half turn), so the robot never
+wrapped to [-90, 90) deg (a parallel gripper grasps the same after a half turn), so the robot never
 turns more than 90 deg; only right when the grasp is at the object's centre, because a half turn
 moves an off-centre grasp point to the other side of the object.
 """
@@ -52,7 +52,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from torch.nn import functional as F
 
-from workers.graspnet import CROP, PHI_LIMIT, STRIDE, cell_to_pixel, map_size
+from workers.graspnet import CROP, PHI_LIMIT, STRIDE, cell_to_pixel, frame_to_tensor, map_size
 
 LUMA = (0.299, 0.587, 0.114)
 KIND_POSITIVE, KIND_NEGATIVE, KIND_OTHER_DEMO, KIND_HARD_NEGATIVE = 0, 1, 2, 3
@@ -65,7 +65,7 @@ class SampleConfig(BaseModel):
 
     max_rotation: float = Field(math.pi, ge=0.0, le=math.pi,
                                 description="positives are rotated by up to this angle either way (rad)")
-    symmetric_gripper: bool = Field(False, description="wrap rotations to (-pi/2, pi/2] before "
+    symmetric_gripper: bool = Field(False, description="wrap rotations to [-pi/2, pi/2) before "
                                     "clamping the label (grasp after a half turn)")
     positive_fraction: float = Field(0.5, gt=0.0, lt=1.0, description="share of positives per batch")
     other_demo_fraction: float = Field(0.25, ge=0.0, le=1.0, description="share of the negatives "
@@ -112,7 +112,7 @@ class Samples(NamedTuple):
 
 
 def angle_label(theta: torch.Tensor, symmetric_gripper: bool = False) -> torch.Tensor:
-    """The Phi label for a crop rotated by ``theta``: wrapped to (-pi, pi] (or (-pi/2, pi/2] for a
+    """The Phi label for a crop rotated by ``theta``: wrapped to [-pi, pi) (or [-pi/2, pi/2) for a
     symmetric gripper), then clamped to [-pi/4, pi/4]."""
     period = math.pi if symmetric_gripper else 2 * math.pi
     wrapped = theta - period * torch.floor((theta + period / 2) / period)
@@ -120,12 +120,10 @@ def angle_label(theta: torch.Tensor, symmetric_gripper: bool = False) -> torch.T
 
 
 def _as_frame(frame: np.ndarray, what: str) -> torch.Tensor:
-    array = np.asarray(frame)
-    if array.ndim != 3 or array.shape[2] != 3 or array.dtype != np.uint8:
-        raise ValueError(f"{what}: expected an RGB uint8 H x W x 3 frame, got {array.dtype} {array.shape}")
-    if array.shape[0] < CROP or array.shape[1] < CROP:
-        raise ValueError(f"{what}: frame {array.shape[1]}x{array.shape[0]} is smaller than {CROP}x{CROP}")
-    return torch.from_numpy(np.ascontiguousarray(array)).permute(2, 0, 1).unsqueeze(0).float().div_(255.0)
+    try:
+        return frame_to_tensor(frame)
+    except ValueError as exc:
+        raise ValueError(f"{what}: {exc}") from None
 
 
 def _frames(frames) -> list[np.ndarray]:
@@ -137,6 +135,17 @@ def _frames(frames) -> list[np.ndarray]:
 _BASE = (torch.arange(CROP, dtype=torch.float32) * 2 + 1) / CROP - 1  # pixel centres in [-1, 1]
 _RADIUS = torch.hypot(_BASE.view(1, CROP), _BASE.view(CROP, 1)) * (CROP / 2)  # px from the centre
 _FEATHER = 8.0  # px over which a context swap blends
+# Sources are padded once by reflection, by more than a rotated window centred inside the frame
+# reaches beyond it (63.5 * (sqrt 2 - 1) px), so ``grid_sample`` runs with the cheaper "border"
+# padding (a quarter faster than its "reflection", which gives the same pixels).
+_PAD = 40
+
+
+def _symmetric_pad(image: torch.Tensor, pad: int) -> torch.Tensor:
+    """Pad N x C x H x W by mirroring about the outer pixel edges (edge pixels repeated, as
+    ``grid_sample``'s "reflection" with ``align_corners=False``); needs ``pad <= H, W``."""
+    image = torch.cat([image[:, :, :pad].flip(2), image, image[:, :, -pad:].flip(2)], 2)
+    return torch.cat([image[:, :, :, :pad].flip(3), image, image[:, :, :, -pad:].flip(3)], 3)
 
 
 def _affine_grid(theta: torch.Tensor) -> torch.Tensor:
@@ -170,6 +179,7 @@ class SampleGenerator:
         self.hover_count = len(hover)
         self.other_count = len(others)
         self.sizes = torch.tensor([[s.shape[3], s.shape[2]] for s in self.sources], dtype=torch.float32)
+        self._padded = [_symmetric_pad(s, _PAD) for s in self.sources]
         self.hard_negative_maps: list[torch.Tensor | None] | None = None
         # context-swap backgrounds come from a whole crop away from the object where there is room
         room = min(max(w - CROP, h - CROP) / 2 for w, h in self.sizes[:self.hover_count].tolist())
@@ -299,7 +309,8 @@ class SampleGenerator:
         """Rotated crops, one ``affine_grid`` + ``grid_sample`` per source frame."""
         n = len(source)
         cos, sin = torch.cos(rotation), torch.sin(rotation)
-        w, h = self.sizes[source].unbind(1)
+        w, h = (self.sizes[source] + 2 * _PAD).unbind(1)
+        centre = centre + _PAD
         # Output (u, v) around the crop centre samples the source at centre + R(theta) (u, v),
         # which turns the content counter-clockwise on screen (y down) by theta.
         theta = torch.empty(n, 2, 3)
@@ -313,9 +324,9 @@ class SampleGenerator:
         for index in torch.unique(source).tolist():
             rows = (source == index).nonzero().squeeze(1)
             grid = _affine_grid(theta[rows])
-            image = self.sources[index]
+            image = self._padded[index]
             crops = F.grid_sample(image.expand(len(rows), -1, -1, -1), grid, mode="bilinear",
-                                  padding_mode="reflection", align_corners=False)
+                                  padding_mode="border", align_corners=False)
             if len(rows) == n:
                 return crops
             if images is None:

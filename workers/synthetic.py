@@ -6,6 +6,7 @@ over the full circle), placed and turned at will. Pure numpy / OpenCV, determini
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -15,30 +16,63 @@ OBJECT_COLOUR = (200, 40, 40)
 STRIPE_COLOUR = (250, 220, 40)
 
 
-def table(seed: int = 0, height: int = 480, width: int = 640) -> np.ndarray:
-    """A table top: low-frequency colour noise, fine grain, and distractors, one of them in the
-    object's colour but of another shape."""
-    rng = np.random.default_rng(seed)
+def _texture(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
     coarse = rng.uniform(0, 1, (height // 40 + 2, width // 40 + 2, 3)).astype(np.float32)
     base = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
     tint = np.array([150, 130, 105], np.float32)
     image = tint + 35 * (base - 0.5) + rng.normal(0, 6, (height, width, 3)).astype(np.float32)
-    frame = np.clip(image, 0, 255).astype(np.uint8)
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+class Distractor(NamedTuple):
+    shape: str                 # "circle" (size: radius) or "box" (size: width, height, turn in deg)
+    x: float
+    y: float
+    reach: float               # radius of a circle around it
+    colour: tuple[int, int, int]
+    size: tuple[float, ...]
+
+
+def distractors(seed: int = 0, height: int = 480, width: int = 640) -> list[Distractor]:
+    """The table's distractors, all away from the centre, where the demonstrated object is; the
+    first in the object's colour but of another shape."""
+    rng = np.random.default_rng(seed)
+    _texture(rng, height, width)  # the same stream as the table's, which draws its texture first
     cx, cy = width / 2, height / 2
+    result = []
     for i in range(6):
-        # distractors away from the centre, where the demonstrated object is
         while True:
             x, y = rng.uniform(40, width - 40), rng.uniform(40, height - 40)
             if abs(x - cx) > 110 or abs(y - cy) > 110:
                 break
         colour = OBJECT_COLOUR if i == 0 else tuple(int(v) for v in rng.integers(30, 230, 3))
         if i % 2 == 0:
-            cv2.circle(frame, (int(x), int(y)), int(rng.uniform(14, 24)), colour, -1, cv2.LINE_AA)
+            r = rng.uniform(14, 24)
+            result.append(Distractor("circle", x, y, r, colour, (r,)))
         else:
-            w, h = rng.uniform(20, 50), rng.uniform(12, 30)
-            box = cv2.boxPoints(((x, y), (w, h), rng.uniform(0, 180)))
-            cv2.fillPoly(frame, [np.round(box).astype(np.int32)], colour, cv2.LINE_AA)
+            w, h, turn = rng.uniform(20, 50), rng.uniform(12, 30), rng.uniform(0, 180)
+            result.append(Distractor("box", x, y, math.hypot(w, h) / 2, colour, (w, h, turn)))
+    return result
+
+
+def table(seed: int = 0, height: int = 480, width: int = 640) -> np.ndarray:
+    """A table top: low-frequency colour noise, fine grain, and the :func:`distractors`."""
+    frame = _texture(np.random.default_rng(seed), height, width)
+    for d in distractors(seed, height, width):
+        if d.shape == "circle":
+            cv2.circle(frame, (int(d.x), int(d.y)), int(d.size[0]), d.colour, -1, cv2.LINE_AA)
+        else:
+            box = cv2.boxPoints(((d.x, d.y), d.size[:2], d.size[2]))
+            cv2.fillPoly(frame, [np.round(box).astype(np.int32)], d.colour, cv2.LINE_AA)
     return frame
+
+
+def clear_spot(x: float, y: float, seed: int = 0, height: int = 480, width: int = 640,
+               margin: float = 8.0) -> bool:
+    """Whether the object placed at (x, y), in any orientation, stays clear of the distractors
+    (the paper asks the operator for the same: objects must not touch)."""
+    reach = math.hypot(*OBJECT_SIZE) / 2 + margin
+    return all(math.hypot(x - d.x, y - d.y) > reach + d.reach for d in distractors(seed, height, width))
 
 
 def _corners(x: float, y: float, angle: float, length: float, width: float, offset: float = 0.0):

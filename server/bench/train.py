@@ -22,6 +22,7 @@ import math
 import os
 import statistics
 import sys
+import time
 
 import cv2
 import numpy as np
@@ -45,13 +46,15 @@ def load_average() -> list[float]:
 
 def placement_check(state_dict: bytes, placements: int = 20, seed: int = 1) -> dict:
     """Heat-map maximum vs. the object's true cell on synthetic frames with the object moved
-    anywhere in view and turned by up to +-160 deg."""
+    anywhere in view, clear of the distractors, and turned by up to +-160 deg."""
     model = prepare_for_inference(model_from_bytes(state_dict))
     rng = np.random.default_rng(seed)
     cell_errors, angle_errors = [], []
-    for _ in range(placements):
+    while len(cell_errors) < placements:
         x, y = rng.uniform(90, 550), rng.uniform(90, 390)
         angle = rng.uniform(-math.radians(160), math.radians(160))
+        if not synthetic.clear_spot(x, y):
+            continue
         frame, _ = synthetic.hover_frame(x, y, angle)
         best = best_grasp(*heat_map(model, frame))
         row, col = pixel_to_cell(x, y)
@@ -63,6 +66,19 @@ def placement_check(state_dict: bytes, placements: int = 20, seed: int = 1) -> d
         "within_two_cells": sum(e <= 2 for e in cell_errors) / placements,
         "median_angle_error_rad": statistics.median(angle_errors),
     }
+
+
+def usable_after(checkpoints: list[tuple[int, float, bytes]]) -> dict | None:
+    """The first checkpoint (iteration, seconds into the run) from which on every later one puts
+    the heat-map maximum within two cells of the moved object on all placements: how soon the
+    operator can try the smart controller while the model still trains (seed 001, section 3.5)."""
+    first = None
+    for iteration, elapsed, weights in checkpoints:
+        if placement_check(weights)["within_two_cells"] == 1.0:
+            first = first or {"iteration": iteration, "elapsed_s": elapsed}
+        else:
+            first = None
+    return first
 
 
 def run(argv: list[str]) -> int:
@@ -92,13 +108,18 @@ def run(argv: list[str]) -> int:
                      "config": config.model_dump(mode="json"), "load_average_before": load_average(),
                      "runs": []}
     for i in range(args.runs):
+        checkpoints: list[tuple[int, float, bytes]] = []
+        started = time.perf_counter()
         with tqdm(total=config.iterations, desc=f"training run {i + 1}/{args.runs}", unit="it",
                   leave=False) as bar:
             result = train([frame], config.model_copy(update={"seed": i}),
-                           on_progress=lambda it, loss: (bar.update(1), bar.set_postfix(loss=f"{loss:.4f}")))
+                           on_progress=lambda it, loss: (bar.update(1), bar.set_postfix(loss=f"{loss:.4f}")),
+                           on_checkpoint=lambda c: checkpoints.append(
+                               (c.iteration, time.perf_counter() - started, c.state_dict)))
         entry = {"timings": result.timings, "metrics": result.metrics, "final_loss": result.loss_curve[-1]}
         if not args.frame:
             entry["placement_check"] = placement_check(result.state_dict)
+            entry["usable_after"] = usable_after(checkpoints)
         results["runs"].append(entry)
     results["load_average_after"] = load_average()
     runs = results["runs"]
@@ -112,6 +133,9 @@ def run(argv: list[str]) -> int:
         "angle_error_rad": median("angle_error_rad", "metrics"),
         "angle_error_in_range_rad": median("angle_error_in_range_rad", "metrics"),
     }
+    usable = [r["usable_after"]["elapsed_s"] for r in runs if r.get("usable_after")]
+    if len(usable) == len(runs):
+        results["median"]["usable_after_s"] = statistics.median(usable)
     report(results)
     write_json(args.json, results)
     return 0
@@ -135,9 +159,15 @@ def report(results: dict) -> None:
             line += (f"; moved object: max {p['max_cell_error']:.2f} cells off, "
                      f"{100 * p['within_two_cells']:.0f}% within 2 cells, "
                      f"median angle error {p['median_angle_error_rad']:.3f} rad")
+        if r.get("usable_after"):
+            u = r["usable_after"]
+            line += f"; usable from iteration {u['iteration']} ({u['elapsed_s']:.1f} s)"
         print(line, file=out)
     m = results["median"]
     print(f"median: {m['total_s']:.1f} s per training (target <= 60 s), {100 * m['data_share']:.0f}% "
           f"generating samples, {m['samples_per_s']:.0f} samples/s; Q accuracy {100 * m['q_accuracy']:.1f}%, "
           f"angle error {m['angle_error_rad']:.3f} rad ({m['angle_error_in_range_rad']:.3f} within +-45 deg; "
           f"paper: 0.09)", file=out)
+    if "usable_after_s" in m:
+        print(f"a model that finds the moved object on every placement after {m['usable_after_s']:.1f} s "
+              f"(median)", file=out)

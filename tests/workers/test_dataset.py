@@ -264,3 +264,12 @@ def test_frames_that_cannot_give_samples_are_refused(hover):
         SampleGenerator([frame[:160, :160]])
     with pytest.raises(ValueError):
         SampleConfig(positive_fraction=1.5)
+
+
+def test_the_synthetic_table_keeps_its_distractors_away_from_the_object():
+    table = synthetic.table(seed=0)
+    frame, mask = synthetic.hover_frame(seed=0)
+    around = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)  # antialiasing
+    assert (frame[~around] == table[~around]).all() and mask.sum() > 1500
+    assert not synthetic.clear_spot(*[(d.x, d.y) for d in synthetic.distractors(0)][0])
+    assert synthetic.clear_spot(319.5, 239.5)

@@ -143,3 +143,12 @@ def test_bad_network_sizes_are_refused():
     with pytest.raises(ValueError):
         GraspNet((8, 0, 16, 16))
     assert math.isclose(PHI_LIMIT, math.pi / 4)
+
+
+def test_the_normalisation_folded_into_the_first_layer_is_exact(model):
+    from workers.graspnet import _normalised_conv, normalise
+
+    x = torch.rand(2, 3, 130, 140)
+    conv = model.features[0]
+    with torch.no_grad():
+        torch.testing.assert_close(_normalised_conv(conv, x), conv(normalise(x)), atol=1e-4, rtol=1e-5)

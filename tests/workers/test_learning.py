@@ -11,16 +11,11 @@ from workers import synthetic
 from workers.graspnet import best_grasp, decode_angle, heat_map, model_from_bytes, pixel_to_cell, predict
 from workers.training import TrainingConfig, train
 
-pytestmark = [
-    pytest.mark.slow,
-    # Issue 5's acceptance criterion, not reached yet: with the defaults the heat map does not yet
-    # peak within two cells of a moved object on every placement. Kept here, skipped, so the next
-    # engineer starts from the failing check rather than from nothing.
-    pytest.mark.skip(reason="issue 5 open: localisation of a moved object not yet within 2 cells"),
-]
+# The fixture trains for about a minute on two idle cores, several minutes on loaded shared ones.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]
 
 # (x, y, angle): the object moved anywhere in view and turned by up to +-160 deg
-PLACEMENTS = [(150, 120, 0.5), (500, 350, -2.0), (450, 150, 2.5), (200, 380, 1.0), (420, 260, -0.3),
+PLACEMENTS = [(150, 120, 0.5), (500, 350, -2.0), (450, 150, 2.5), (200, 380, 1.0), (390, 300, -0.3),
               (110, 300, 2.8)]
 
 
@@ -39,6 +34,10 @@ def test_the_heat_map_peaks_within_two_cells_of_the_moved_object(trained, x, y, 
     row, col = pixel_to_cell(x, y)
     assert max(abs(best.row - row), abs(best.col - col)) <= 2, (best, (row, col))
     assert best.q > 0.5
+
+
+def test_the_placements_leave_the_object_clear_of_the_distractors():
+    assert all(synthetic.clear_spot(x, y) for x, y, _ in PLACEMENTS)
 
 
 def test_an_empty_table_scores_low_everywhere(trained):

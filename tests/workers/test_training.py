@@ -174,3 +174,13 @@ def test_other_demonstrations_and_extra_examples_are_used(hover):
     other, _ = synthetic.hover_frame(seed=5)
     result = train([frame, extra], TrainingConfig(iterations=3, **SHORT), negatives_from=[other])
     assert result.iteration == 3 and "q_accuracy" in result.metrics
+
+
+def test_denormals_are_flushed_while_training_only(hover):
+    # they slow a run down several times over as the loss falls
+    frame, _ = hover
+    tiny = torch.tensor([1e-39])
+    seen = []
+    train([frame], TrainingConfig(iterations=2, **SHORT), on_progress=lambda it, loss: seen.append(float(tiny * 1.0)))
+    assert seen == [0.0, 0.0]
+    assert float(tiny * 1.0) > 0
