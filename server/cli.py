@@ -121,6 +121,7 @@ BENCHMARKS = {
     "replay": "replay a pick-and-place with each controller: time and tracking error",
     "train": "GraspNet training: wall time of the default run, share generating samples, metrics",
     "inference": "GraspNet full-frame (480x640) inference time per camera frame",
+    "camera": "camera stream frame rate and robot-state latency, idle and while a model trains",
 }
 
 

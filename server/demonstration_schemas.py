@@ -174,6 +174,8 @@ class RecordedStepOut(StepOut):
     did and holds afterwards."""
 
     gripper: GripperAfterOut
+    training_run_id: int | None = Field(None, description="the training run queued for this pick "
+                                        "step (COBOT_AUTO_TRAIN), if any")
 
 
 class DemonstrationSummaryOut(BaseModel):
@@ -230,3 +232,8 @@ class ExampleOut(BaseModel):
                    joint_positions=list(example.joint_positions), frame_id=example.frame_id,
                    frame_url=frame_url(example.frame_id), thumbnail_url=thumbnail_url(example.frame_id),
                    created_at=_utc(example.created_at))
+
+
+class AddedExampleOut(ExampleOut):
+    training_run_id: int | None = Field(None, description="the training run queued for the step "
+                                        "with this example (COBOT_AUTO_TRAIN), if any")

@@ -29,11 +29,13 @@ from server.errors import install_exception_handlers
 from server.schemas import RobotStateOut
 from server.services.events import EventBus, publish_robot_state
 from server.services.frames import ThumbnailCache
+from server.services.learning import GraspModels, TrainingService
 from server.controllers import default_registry
 from server.services.replay import ReplayEngine
 from server.services.replays import ReplayService
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
+from server.services.training_events import publish_training_progress
 from sim_backend.robot import Robot
 from workers.consumer import TrainingConsumer
 from workers.queue import TrainingQueue
@@ -71,6 +73,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         app.state.database = database
         queue = TrainingQueue.from_settings(settings)
         app.state.training_queue = queue
+        app.state.training = TrainingService(database, queue, app.state.events, settings.auto_train)
         log.info("connecting the robot")
         await anyio.to_thread.run_sync(active.connect)
         service = RobotService(active, camera_fps=settings.camera_fps)
@@ -84,6 +87,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
             app.state.events,
             lambda: RobotStateOut.from_state(service.state()).model_dump(mode="json"),
             settings.events_state_hz))
+        training_task = asyncio.create_task(publish_training_progress(app.state.events, database))
         log.info("robot ready")
         consumer = None
         try:
@@ -93,6 +97,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
             yield
         finally:
             state_task.cancel()
+            training_task.cancel()
             if consumer is not None:
                 await anyio.to_thread.run_sync(consumer.stop)
             queue.close()
@@ -118,6 +123,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         raise ValueError(f"COBOT_DEFAULT_CONTROLLERS names unknown controllers {sorted(unknown)}: "
                          f"use {', '.join(app.state.controllers.names())}")
     app.state.thumbnails = ThumbnailCache()
+    app.state.grasp_models = GraspModels()
     install_exception_handlers(app)
     app.include_router(api_router)
     return app

@@ -83,6 +83,12 @@ def top_down_orientation(yaw: float) -> tuple[float, float, float, float]:
 class SimPandaConfig:
     realtime: bool = True
     """Step at wall-clock rate (for operators); false steps as fast as possible (tests, benches)."""
+    lockstep: bool = False
+    """With ``realtime`` false: simulated time advances only while a caller waits on the robot
+    (``wait``, a move, a gripper action, ``wait_until_idle``). A closed-loop controller's
+    rendering and thinking then take no simulated time, so its behaviour and its timing in
+    simulated seconds do not depend on how fast this machine is: it runs as on a robot with an
+    instant camera and computer (benches, tests). Ignored in real time."""
     time_step: float = 1.0 / 240.0
     solver_iterations: int = 150
     camera: WristCameraSpec = field(default_factory=WristCameraSpec)
@@ -303,6 +309,9 @@ class SimPanda(Robot):
         self._steps = 0
         self._wall_start = 0.0
         self._lag_resets = 0
+        self._lockstep = self.config.lockstep and not self.config.realtime
+        self._idle_waiters = 0  # callers in wait_until_idle (lockstep: time flows for them)
+        self._idle_lock = threading.Lock()
         self._client: int | None = None
         self._kin: PandaKinematics | None = None
         self._renderer: RenderProcess | None = None
@@ -382,6 +391,9 @@ class SimPanda(Robot):
         next_wall = time.perf_counter()
         while self._running.is_set():
             self._drain_commands()
+            if self._lockstep and not self._time_wanted():
+                time.sleep(0.0002)
+                continue
             if not self.config.realtime and self._steps % 4 == 0:
                 # Running flat out, this loop takes the GIL straight back after each release:
                 # other threads (callers queueing a command, or reading their answer) would wait
@@ -416,6 +428,12 @@ class SimPanda(Robot):
                 elif delay < -0.25:  # far behind (e.g. the process was suspended): don't sprint
                     next_wall = time.perf_counter()
                     self._lag_resets += 1
+
+    def _time_wanted(self) -> bool:
+        """Lockstep: whether anyone waits for simulated time to pass (physics thread)."""
+        motion = self._motion
+        return bool(self._waiters or self._idle_waiters or self._stop_requested.is_set()
+                    or (motion is not None and not isinstance(motion, _VelocityMotion)))
 
     def _trace(self, motion: _Motion) -> None:
         """Record the end-effector path of the current motion (every other step)."""
@@ -720,12 +738,18 @@ class SimPanda(Robot):
 
     def wait_until_idle(self, timeout: float = 30.0) -> bool:
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            motion = self._motion
-            if motion is None:
-                return True
-            motion.finished.wait(min(0.5, max(0.0, deadline - time.monotonic())))
-        return self._motion is None
+        with self._idle_lock:
+            self._idle_waiters += 1
+        try:
+            while time.monotonic() < deadline:
+                motion = self._motion
+                if motion is None:
+                    return True
+                motion.finished.wait(min(0.5, max(0.0, deadline - time.monotonic())))
+            return self._motion is None
+        finally:
+            with self._idle_lock:
+                self._idle_waiters -= 1
 
     def home(self, speed: float = 1.0) -> MotionResult:
         """Joint move to the ready pose."""

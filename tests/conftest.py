@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import uuid
+from typing import Iterator
 
 import pytest
 
@@ -28,22 +30,35 @@ def postgres_server_url() -> str:
     return POSTGRES_ADMIN_URL
 
 
-@pytest.fixture
-def postgres_url(postgres_server_url: str):
-    """A fresh, empty PostgreSQL database, dropped afterwards."""
+@contextlib.contextmanager
+def _fresh_postgres_database(server_url: str) -> Iterator[str]:
     from sqlalchemy import create_engine, text
     from sqlalchemy.engine import make_url
 
     name = f"cobot_test_{uuid.uuid4().hex[:12]}"
-    admin = create_engine(postgres_server_url, isolation_level="AUTOCOMMIT")
+    admin = create_engine(server_url, isolation_level="AUTOCOMMIT")
     with admin.connect() as connection:
         connection.execute(text(f'CREATE DATABASE "{name}"'))
     try:
-        yield make_url(postgres_server_url).set(database=name).render_as_string(hide_password=False)
+        yield make_url(server_url).set(database=name).render_as_string(hide_password=False)
     finally:
         with admin.connect() as connection:
             connection.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
         admin.dispose()
+
+
+@pytest.fixture(scope="session")
+def fresh_postgres_database(postgres_server_url: str):
+    """``with fresh_postgres_database() as url:`` a fresh, empty PostgreSQL database for the
+    block (for fixtures whose scope is wider than a test's)."""
+    return lambda: _fresh_postgres_database(postgres_server_url)
+
+
+@pytest.fixture
+def postgres_url(postgres_server_url: str):
+    """A fresh, empty PostgreSQL database, dropped afterwards."""
+    with _fresh_postgres_database(postgres_server_url) as url:
+        yield url
 
 
 @pytest.fixture
@@ -59,13 +74,14 @@ def database_url(request) -> str:
 
 @pytest.fixture
 def live_server_factory(tmp_path):
-    """Start (and restart) ``cobot serve`` processes sharing one data dir."""
+    """Start (and restart) ``cobot serve`` processes sharing one data dir; auto-train is off
+    unless ``COBOT_AUTO_TRAIN`` is given."""
     from server.process import ServerProcess
 
     servers: list[ServerProcess] = []
 
     def start(**env: str) -> ServerProcess:
-        server = ServerProcess(tmp_path / "data", env).start()
+        server = ServerProcess(tmp_path / "data", {"COBOT_AUTO_TRAIN": "false", **env}).start()
         servers.append(server)
         return server
 
@@ -83,7 +99,7 @@ def tiny_training() -> dict:
     return dict(TINY_TRAINING)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def pick_demonstration():
     """``make(database, seed=0, hover_frame=True, name="pick")`` stores a demonstration of a move
     step (the hover pose, with a synthetic frame unless ``hover_frame`` is false) and a pick step;

@@ -36,15 +36,15 @@ def _die_with_parent() -> None:
 
 
 def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale_after_s: float,
-                           stopping: threading.Event | None = None) -> str:
-    """Run ``execute_run`` in a child process and wait for it. If ``stopping`` is set meanwhile,
-    end the child and give the run back to the queue: returns ``"released"`` then, else
-    ``"exited <code>"``."""
+                           stopping: threading.Event | None = None, nice: int = 0) -> str:
+    """Run ``execute_run`` in a child process, ``nice`` steps nicer than this one, and wait for
+    it. If ``stopping`` is set meanwhile, end the child and give the run back to the queue:
+    returns ``"released"`` then, else ``"exited <code>"``."""
     from server.db.database import Database
     from workers.runs import release_run
 
     job = json.dumps({"database_url": database_url, "run_id": run_id, "worker_id": worker_id,
-                      "stale_after_s": stale_after_s})
+                      "stale_after_s": stale_after_s, "nice": nice})
     child = subprocess.Popen([sys.executable, "-m", "workers.process"], stdin=subprocess.PIPE)
     try:
         child.stdin.write(job.encode())
@@ -79,6 +79,10 @@ def main() -> int:
     parent = os.getppid()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     job = json.loads(sys.stdin.read())
+    if job.get("nice"):
+        # Training takes every core it is given; the camera renderer, the physics thread and the
+        # API of a `cobot serve` beside it must come first (measured by `cobot bench camera`).
+        os.nice(int(job["nice"]))
     from workers.runs import execute_run
 
     status = execute_run(job["database_url"], int(job["run_id"]), job["worker_id"],

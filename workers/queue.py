@@ -26,6 +26,7 @@ class QueueSettings(Protocol):
     redis_url: str | None
     queue_name: str
     training_stale_after_s: float
+    training_nice: int
 
 
 def create_huey(settings: QueueSettings) -> Huey:
@@ -41,17 +42,20 @@ class TrainingQueue:
     """A Huey instance with the training tasks registered on it, and what they need to run: the
     database URL (workers need nothing else) and the heartbeat age after which a run is stale."""
 
-    def __init__(self, huey: Huey, database_url: str, stale_after_s: float) -> None:
+    def __init__(self, huey: Huey, database_url: str, stale_after_s: float, nice: int = 0) -> None:
         self.huey = huey
         self.database_url = database_url
         self.stale_after_s = stale_after_s
+        self.nice = nice
+        """Niceness added to each training process (it yields the CPU to the robot and the UI)."""
         self.stopping = threading.Event()
         """Set when this process's consumer shuts down: running trainings give their runs back."""
         self.train_step = tasks.register(self)
 
     @classmethod
     def from_settings(cls, settings: QueueSettings) -> "TrainingQueue":
-        return cls(create_huey(settings), settings.database_url, settings.training_stale_after_s)
+        return cls(create_huey(settings), settings.database_url, settings.training_stale_after_s,
+                   settings.training_nice)
 
     def enqueue(self, run_id: int) -> None:
         self.train_step(run_id)

@@ -95,23 +95,47 @@ def create_run(session: Session, step_id: int, config: TrainingConfig | Mapping[
     """Queue a training run for a pick step (committed when this returns). Raises
     :class:`RunNotFound`, :class:`RunRefused`, :class:`RunConflict` if the step has an active
     run, and ``pydantic.ValidationError`` for a bad config."""
-    config = config if isinstance(config, TrainingConfig) else TrainingConfig.model_validate(config or {})
+    run, _ = _insert_run(session, step_id, config, supersede=False)
+    return run
+
+
+def replace_run(session: Session, step_id: int, config: TrainingConfig | Mapping[str, Any] | None = None,
+                ) -> tuple[TrainingRun, list[int]]:
+    """Queue a training run for a pick step, cancelling its active run in the same transaction
+    (new training data, such as an extra example, makes that run's model out of date; its
+    worker stops within a second). ``config=None`` takes the config of the step's newest run,
+    so that settings an operator chose carry over, or else the defaults. Returns the new run and
+    the ids of the runs it cancelled; raises as :func:`create_run` does, except for conflicts."""
+    return _insert_run(session, step_id, config, supersede=True)
+
+
+def _insert_run(session: Session, step_id: int, config, supersede: bool) -> tuple[TrainingRun, list[int]]:
+    if config is not None and not isinstance(config, TrainingConfig):
+        config = TrainingConfig.model_validate(config)
     with session.begin():
         # Lock the step: two requests must not both find "no active run" and both insert.
         step = session.scalar(select(Step).where(Step.id == step_id).with_for_update())
         if step is None:
             raise RunNotFound(f"step {step_id} does not exist")
         check_trainable(session, step)
-        active = session.scalar(select(TrainingRun.id).where(
-            TrainingRun.step_id == step_id, TrainingRun.status.in_(ACTIVE_RUN_STATUSES)))
-        if active is not None:
-            raise RunConflict(f"step {step_id} already has an active training run ({active}); "
+        if config is None:
+            newest = (session.scalar(select(TrainingRun.config).where(TrainingRun.step_id == step_id)
+                                     .order_by(TrainingRun.id.desc()).limit(1)) if supersede else None)
+            config = TrainingConfig.model_validate(newest or {})
+        active = list(session.scalars(select(TrainingRun.id).where(
+            TrainingRun.step_id == step_id, TrainingRun.status.in_(ACTIVE_RUN_STATUSES))))
+        if active and not supersede:
+            raise RunConflict(f"step {step_id} already has an active training run ({active[0]}); "
                               "cancel it first or wait for it to finish")
+        if active:
+            session.execute(update(TrainingRun).where(
+                TrainingRun.id.in_(active), TrainingRun.status.in_(ACTIVE_RUN_STATUSES))
+                .values(status="cancelled", finished_at=utcnow()))
         run = TrainingRun(step_id=step_id, status="queued", config=config.model_dump(mode="json"),
                           iteration=0, total_iterations=config.iterations, loss_curve=[])
         session.add(run)
         session.flush()
-    return run
+    return run, active
 
 
 def get_run(session: Session, run_id: int) -> TrainingRun:
@@ -147,12 +171,39 @@ def cancel_run(session: Session, run_id: int) -> TrainingRun:
     return run
 
 
+def fail_queued_run(session: Session, run_id: int, error: str) -> bool:
+    """Mark a run that is still queued failed with ``error`` (it never reached the task queue, so
+    no worker would ever take it); True if it did."""
+    with session.begin():
+        result = session.execute(update(TrainingRun).where(
+            TrainingRun.id == run_id, TrainingRun.status == "queued")
+            .values(status="failed", error=error[:4000], finished_at=utcnow()))
+    return result.rowcount == 1
+
+
 def latest_weights(session: Session, step_id: int) -> bytes | None:
     """The newest checkpoint of the step's newest run that has one (state_dict bytes), so the
     smart controller can be tried while the model still trains; ``None`` if there is none."""
     return session.scalar(select(TrainingRun.checkpoint).where(
         TrainingRun.step_id == step_id, TrainingRun.checkpoint.is_not(None))
         .order_by(TrainingRun.id.desc()).limit(1))
+
+
+def latest_checkpoint(session: Session, step_id: int) -> tuple[int, int] | None:
+    """``(run id, checkpoint iteration)`` of the checkpoint :func:`latest_weights` would return,
+    without loading it (to look it up in a cache first); ``None`` if the step has none."""
+    row = session.execute(select(TrainingRun.id, TrainingRun.checkpoint_iteration).where(
+        TrainingRun.step_id == step_id, TrainingRun.checkpoint.is_not(None))
+        .order_by(TrainingRun.id.desc()).limit(1)).first()
+    return (row[0], row[1] or 0) if row is not None else None
+
+
+def run_checkpoint(session: Session, run_id: int) -> tuple[int, bytes] | None:
+    """``(iteration, state_dict bytes)`` of a run's latest checkpoint, read together (a running
+    run replaces them as it goes); ``None`` if it has none."""
+    row = session.execute(select(TrainingRun.checkpoint_iteration, TrainingRun.checkpoint).where(
+        TrainingRun.id == run_id, TrainingRun.checkpoint.is_not(None))).first()
+    return (row[0] or 0, row[1]) if row is not None else None
 
 
 def load_training_data(session: Session, step: Step) -> TrainingData:

@@ -29,7 +29,7 @@ def register(queue: "TrainingQueue"):
     @queue.huey.task(name="train_step")
     def train_step(run_id: int) -> None:
         outcome = process.train_in_child_process(queue.database_url, run_id, worker_id(),
-                                                 queue.stale_after_s, queue.stopping)
+                                                 queue.stale_after_s, queue.stopping, queue.nice)
         if outcome == "released":  # this consumer is shutting down: another one takes it on
             queue.enqueue(run_id)
 

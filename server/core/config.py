@@ -34,6 +34,13 @@ class Settings(BaseSettings):
     """Training runs at once per consumer (each in a process of its own)."""
     training_stale_after_s: float = Field(30.0, ge=1.0, le=3600.0)
     """A running training run whose heartbeat is older than this is re-queued (its worker died)."""
+    training_nice: int = Field(10, ge=0, le=19)
+    """Niceness of training processes: they get the CPU only when the robot, the camera and the
+    API leave it (0: same priority as the server)."""
+    auto_train: bool = True
+    """Recording a pick step, or adding an example to one, queues a training run for it (one
+    still active for the step is cancelled: it trains on out-of-date data). False: train only
+    on request (``POST .../steps/{id}/train``)."""
     viser_port: int = Field(8080, ge=1, le=65535)
     camera_width: int = Field(640, ge=64, le=1920)
     camera_height: int = Field(480, ge=48, le=1080)

@@ -3,6 +3,7 @@ it can), an app built around it, and a reset to the ready pose and default scene
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import pytest
@@ -28,8 +29,10 @@ def robot():
 
 @pytest.fixture(scope="module")
 def test_settings(tmp_path_factory) -> Settings:
+    """Auto-train is off: recording a pick step here must not start a training (the tests of
+    auto-train turn it on for their own app)."""
     return Settings(data_dir=tmp_path_factory.mktemp("cobot-data"), camera_fps=15, realtime=False,
-                    scene_preset="default", api_token=None)
+                    scene_preset="default", api_token=None, auto_train=False)
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +44,26 @@ def app(robot, test_settings):
 def client(app):
     with TestClient(app) as test_client:
         yield test_client
+
+
+@pytest.fixture(scope="module")
+def app_factory(robot, test_settings, tmp_path_factory, request):
+    """``start(database="sqlite", **settings) -> (app, client)``: one more app around the
+    module's robot, with a data dir (and, for ``"postgresql"``, a database) of its own and
+    ``settings`` over ``test_settings``; all shut down at the end of the module."""
+    with contextlib.ExitStack() as stack:
+        def start(database: str = "sqlite", **settings):
+            data_dir = tmp_path_factory.mktemp("cobot-app")
+            if database == "postgresql":
+                fresh = request.getfixturevalue("fresh_postgres_database")
+                url = stack.enter_context(fresh())
+            else:
+                url = f"sqlite:///{data_dir / 'cobot.db'}"
+            app = create_app(test_settings.model_copy(update={"data_dir": data_dir, "database_url": url,
+                                                              **settings}), robot=robot)
+            return app, stack.enter_context(TestClient(app))
+
+        yield start
 
 
 @pytest.fixture

@@ -30,3 +30,16 @@ def test_bench_inference_reports_both_layouts(tmp_path, capsys):
     for layout in ("channels_last", "contiguous"):
         assert data[layout]["forward"]["frames"] == 3 and data[layout]["heat_map"]["median_ms"] > 0
     assert "channels_last" in capsys.readouterr().out
+
+
+def test_bench_camera_measures_the_stream_idle_and_during_training(tmp_path, capsys):
+    from server.bench import camera as bench_camera
+
+    out = tmp_path / "camera.json"
+    assert bench_camera.run(["--seconds", "1.5", "--windows", "1", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    for phase in ("idle", "training"):
+        window = data[phase][0]
+        assert 0 < window["fps"] <= data["camera_fps_setting"] * 1.2 and window["state_requests"] > 5
+    assert data["training"][0]["iteration"] > 0  # measured while the run trained
+    assert "during" not in capsys.readouterr().err

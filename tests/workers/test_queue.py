@@ -138,3 +138,41 @@ def test_a_killed_worker_s_run_resumes_from_its_checkpoint_on_another_worker(set
     assert resumed_at >= half.checkpoint_iteration > 0  # continued, not restarted
     assert done.loss_curve[:10] == half.loss_curve[:10]
     model_from_bytes(done.checkpoint)
+
+
+def _training_processes() -> list[int]:
+    """Pids of the training child processes (``python -m workers.process``) on this machine."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    argv = f.read().split(b"\0")
+            except OSError:
+                continue
+            if b"workers.process" in argv:
+                pids.append(int(entry))
+    return pids
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads process priorities from /proc")
+def test_training_runs_at_the_configured_niceness(setup, pick_demonstration):
+    settings, env, database = setup()
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        run = runs.create_run(session, pick, {"iterations": 400, "batch_size": 8, "eval_samples": 32})
+    queue = TrainingQueue.from_settings(settings)
+    try:
+        queue.enqueue(run.id)
+    finally:
+        queue.close()
+    before = set(_training_processes())
+    worker = setup.start({**env, "COBOT_TRAINING_NICE": "7"})
+    _wait(database, run.id, lambda r: r.status == "running" and r.iteration > 0)
+
+    children = [pid for pid in _training_processes() if pid not in before]
+    assert children, "no training process found while the run was running"
+    base = os.getpriority(os.PRIO_PROCESS, worker.process.pid)
+    assert [os.getpriority(os.PRIO_PROCESS, pid) for pid in children] == [min(19, base + 7)] * len(children)
+    with database.session() as session:
+        runs.cancel_run(session, run.id)

@@ -86,6 +86,55 @@ def test_a_second_active_run_for_a_step_is_a_conflict(database, pick_demonstrati
             runs.create_run(session, pick, tiny_training)
 
 
+def test_replacing_a_run_cancels_the_active_one_and_keeps_its_config(database, pick_demonstration):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        old = runs.create_run(session, pick, {"iterations": 30, "batch_size": 8})
+        assert runs.claim_run(session, old.id, "worker")
+        new, cancelled = runs.replace_run(session, pick)
+    assert cancelled == [old.id]
+    assert _run(database, old.id).status == "cancelled" and _run(database, old.id).finished_at is not None
+    assert new.status == "queued" and new.total_iterations == 30 and new.config == old.config
+
+    with database.session() as session:
+        newest, cancelled = runs.replace_run(session, pick, {"iterations": 5})
+    assert cancelled == [new.id] and newest.total_iterations == 5
+
+
+def test_replacing_without_an_earlier_run_queues_one_with_the_defaults(database, pick_demonstration):
+    _, move, pick = pick_demonstration(database)
+    with database.session() as session:
+        run, cancelled = runs.replace_run(session, pick)
+        assert cancelled == [] and run.total_iterations == 1000
+        with pytest.raises(runs.RunRefused, match="only pick steps"):
+            runs.replace_run(session, move)
+
+
+def test_the_latest_checkpoint_is_found_without_its_bytes(database, pick_demonstration):
+    _, _, pick = pick_demonstration(database)
+    _, _, untrained = pick_demonstration(database, seed=1, name="untrained")
+    with database.session() as session:
+        trained = runs.create_run(session, pick, {"iterations": 10})
+    write = dict(status="succeeded", checkpoint=b"weights", checkpoint_iteration=7)
+    with database.transaction() as session:
+        session.execute(update(TrainingRun).where(TrainingRun.id == trained.id).values(**write))
+    with database.session() as session:
+        runs.create_run(session, pick, {"iterations": 10})  # newer, but no checkpoint yet
+        assert runs.latest_checkpoint(session, pick) == (trained.id, 7)
+        assert runs.run_checkpoint(session, trained.id) == (7, b"weights")
+        assert runs.latest_checkpoint(session, untrained) is None
+
+
+def test_a_run_that_never_reached_the_queue_can_be_failed_while_queued_only(database, pick_demonstration):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        run = runs.create_run(session, pick, {"iterations": 10})
+        assert runs.fail_queued_run(session, run.id, "could not be put on the training queue: down")
+        assert not runs.fail_queued_run(session, run.id, "again")
+    failed = _run(database, run.id)
+    assert failed.status == "failed" and failed.error.endswith("down") and failed.finished_at is not None
+
+
 def test_only_one_worker_can_claim_a_run(database, pick_demonstration, tiny_training):
     _, _, pick = pick_demonstration(database)
     with database.session() as session:

@@ -4,7 +4,7 @@ from fastapi import APIRouter
 
 from server.api.routes import archive
 from server.api.routes import camera, events, health, replays, robot, scene
-from server.api.routes import demonstrations, frames, training
+from server.api.routes import demonstrations, frames, learning, training
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)
@@ -17,3 +17,4 @@ api_router.include_router(demonstrations.router)
 api_router.include_router(frames.router)
 api_router.include_router(archive.router)
 api_router.include_router(training.router)
+api_router.include_router(learning.router)

@@ -1,14 +1,18 @@
 """Demonstrations: create, list, edit; record steps from the live robot; extra examples of pick
-steps. Frames of steps and examples are served by :mod:`server.api.routes.frames`."""
+steps. Frames of steps and examples are served by :mod:`server.api.routes.frames`.
+
+With ``COBOT_AUTO_TRAIN`` on (the default), recording a pick step or adding an example to one
+queues a training run for it (:meth:`server.services.learning.TrainingService.retrain`)."""
 
 from __future__ import annotations
 
 import logging
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 
 from server.api.deps import ReadSessionDep, RobotServiceDep, SessionDep
 from server.demonstration_schemas import (
+    AddedExampleOut,
     DemonstrationCreate,
     DemonstrationOut,
     DemonstrationPageOut,
@@ -104,10 +108,11 @@ def delete_demonstration(demonstration_id: int, session: SessionDep) -> Response
 @router.post("/{demonstration_id}/steps", response_model=RecordedStepOut,
              status_code=status.HTTP_201_CREATED, responses=RECORDING)
 def record_step(demonstration_id: int, body: RecordStepRequest, session: SessionDep,
-                robot: RobotServiceDep, response: Response) -> RecordedStepOut:
+                robot: RobotServiceDep, request: Request, response: Response) -> RecordedStepOut:
     """Record the live robot as a step: end-effector pose, joints, gripper width and a fresh
     wrist-camera frame, written together. Then a pick closes the gripper and a place opens it;
-    the step keeps the state from before, the answer says what the gripper holds after."""
+    the step keeps the state from before, the answer says what the gripper holds after. A pick
+    step is queued for training unless ``COBOT_AUTO_TRAIN`` is off (``training_run_id``)."""
     # Cheap checks first: no frame is rendered for a request that would be refused anyway (the
     # transaction that stores the step checks again).
     count = store.count_steps(session, demonstration_id)
@@ -122,7 +127,10 @@ def record_step(demonstration_id: int, body: RecordStepRequest, session: Session
     step = store.add_step(session, demonstration_id, body.action, _snapshot(robot),
                           body.position, body.controller)
     response.headers["Location"] = f"/api/demonstrations/{demonstration_id}/steps/{step.id}"
-    return RecordedStepOut(**StepOut.from_step(step).model_dump(), gripper=_gripper_after(robot, body.action))
+    gripper = _gripper_after(robot, body.action)
+    run = request.app.state.training.retrain(step.id) if step.action == "pick" else None
+    return RecordedStepOut(**StepOut.from_step(step).model_dump(), gripper=gripper,
+                           training_run_id=run.id if run is not None else None)
 
 
 def _gripper_after(robot: RobotService, action: str) -> GripperAfterOut:
@@ -186,17 +194,22 @@ def delete_step(demonstration_id: int, step_id: int, session: SessionDep) -> Res
 # -- examples ---------------------------------------------------------------------------------
 
 
-@router.post("/{demonstration_id}/steps/{step_id}/examples", response_model=ExampleOut,
+@router.post("/{demonstration_id}/steps/{step_id}/examples", response_model=AddedExampleOut,
              status_code=status.HTTP_201_CREATED, responses=RECORDING)
-def add_example(demonstration_id: int, step_id: int, session: SessionDep,
-                robot: RobotServiceDep) -> ExampleOut:
+def add_example(demonstration_id: int, step_id: int, session: SessionDep, robot: RobotServiceDep,
+                request: Request) -> AddedExampleOut:
     """One more hover example for a pick step: the live wrist-camera frame and the pose it was
-    seen from (jog above the object first, as for the original hover step)."""
+    seen from (jog above the object first, as for the original hover step). The step is queued
+    for training again unless ``COBOT_AUTO_TRAIN`` is off (a run still active for it is
+    cancelled: it learns without this example)."""
     step, _ = store.get_step(session, demonstration_id, step_id)
     if step.action != "pick":  # refused before a frame is rendered; checked again when stored
         raise InvalidRequest(f"step {step_id} is a {step.action!r} step: extra examples "
                                    "belong to pick steps only")
-    return ExampleOut.from_example(store.add_example(session, demonstration_id, step_id, _snapshot(robot)))
+    example = store.add_example(session, demonstration_id, step_id, _snapshot(robot))
+    run = request.app.state.training.retrain(step_id)
+    return AddedExampleOut(**ExampleOut.from_example(example).model_dump(),
+                           training_run_id=run.id if run is not None else None)
 
 
 @router.get("/{demonstration_id}/steps/{step_id}/examples", response_model=list[ExampleOut],

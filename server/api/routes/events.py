@@ -1,7 +1,9 @@
 """``/api/events``: a WebSocket streaming JSON messages ``{"type", "time", "data"}``.
 
-Types: ``robot_state`` (at ``COBOT_EVENTS_STATE_HZ``, 20 by default), and the replay engine's
-``replay_progress`` and ``step_result``.
+Types: ``robot_state`` (at ``COBOT_EVENTS_STATE_HZ``, 20 by default), the replay engine's
+``replay_progress`` and ``step_result``, and training: ``training.queued``,
+``training.cancelled``, ``training.progress`` and ``training.finished``
+(:mod:`server.services.training_events`).
 """
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect

@@ -1,5 +1,6 @@
 """Train a pick step's GraspNet on the task queue; follow, list and cancel training runs.
-Queued and cancelled runs also go out on ``/api/events`` (``training.*``)."""
+Queued and cancelled runs also go out on ``/api/events`` (``training.*``), and so does their
+progress (:mod:`server.services.training_events`)."""
 
 from __future__ import annotations
 
@@ -38,11 +39,8 @@ def train_step(demonstration_id: int, step_id: int, session: SessionDep, request
     ``cobot worker``)."""
     store.get_step(session, demonstration_id, step_id)  # 404 unless the step is in the demonstration
     session.expunge_all()
-    run = _mapped(runs.create_run, session, step_id, body.config if body else None)
-    request.app.state.training_queue.enqueue(run.id)
-    out = TrainingRunOut.from_row(run)
-    request.app.state.events.publish("training.queued", out.model_dump(mode="json", exclude={"loss_curve"}))
-    return out
+    run = _mapped(request.app.state.training.train, session, step_id, body.config if body else None)
+    return TrainingRunOut.from_row(run)
 
 
 @router.get("/training-runs", response_model=TrainingRunList)
