@@ -122,6 +122,7 @@ BENCHMARKS = {
     "train": "GraspNet training: wall time of the default run, share generating samples, metrics",
     "inference": "GraspNet full-frame (480x640) inference time per camera frame",
     "camera": "camera stream frame rate and robot-state latency, idle and while a model trains",
+    "grasp": "the paper's Table 1 in simulation: Smart grasp vs Cartesian replay, and in clutter",
 }
 
 

@@ -148,6 +148,8 @@ class StepOut(BaseModel):
     frame_url: str | None = Field(description="the wrist-camera frame (PNG)")
     thumbnail_url: str | None = Field(description="a small JPEG of the frame")
     example_count: int = Field(description="extra hover examples (pick steps)")
+    wants_example: bool = Field(False, description="a replay of this pick missed its object: record "
+                                "another example (POST .../examples), which retrains the model")
     created_at: datetime
     updated_at: datetime
 
@@ -158,7 +160,8 @@ class StepOut(BaseModel):
                    ee_orientation=list(step.ee_orientation), joint_positions=list(step.joint_positions),
                    gripper_width=step.gripper_width, frame_id=step.frame_id,
                    frame_url=frame_url(step.frame_id), thumbnail_url=thumbnail_url(step.frame_id),
-                   example_count=example_count, created_at=_utc(step.created_at),
+                   example_count=example_count, wants_example=bool(step.wants_example),
+                   created_at=_utc(step.created_at),
                    updated_at=_utc(step.updated_at))
 
 

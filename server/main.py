@@ -30,7 +30,7 @@ from server.schemas import RobotStateOut
 from server.services.events import EventBus, publish_robot_state
 from server.services.frames import ThumbnailCache
 from server.services.learning import GraspModels, TrainingService
-from server.controllers import default_registry
+from server.controllers import GraspModel, default_registry
 from server.services.replay import ReplayEngine
 from server.services.replays import ReplayService
 from server.services.robot import RobotService, build_sim_robot
@@ -117,13 +117,24 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
     )
     app.state.settings = settings
     app.state.events = EventBus()
-    app.state.controllers = default_registry()
+    app.state.grasp_models = GraspModels()
+
+    def latest_model(step_id: int) -> GraspModel | None:
+        """The step's latest checkpoint (a run still training will do), for the Smart grasp
+        controller."""
+        database = getattr(app.state, "database", None)
+        if database is None:
+            return None
+        with database.read_session() as session:
+            loaded = app.state.grasp_models.latest(session, step_id)
+        return None if loaded is None else GraspModel(loaded.model, loaded.run_id, loaded.iteration)
+
+    app.state.controllers = default_registry(latest_model)
     unknown = set(settings.default_controllers.values()) - set(app.state.controllers.names())
     if unknown:
         raise ValueError(f"COBOT_DEFAULT_CONTROLLERS names unknown controllers {sorted(unknown)}: "
                          f"use {', '.join(app.state.controllers.names())}")
     app.state.thumbnails = ThumbnailCache()
-    app.state.grasp_models = GraspModels()
     install_exception_handlers(app)
     app.include_router(api_router)
     return app

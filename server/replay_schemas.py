@@ -37,6 +37,8 @@ class StepResultOut(BaseModel):
     holding_object: str | None = None
     error: str | None = None
     details: dict[str, Any] = {}
+    wants_example: bool = Field(False, description="a pick that missed its object: record another "
+                                "example of the step (POST .../examples), which retrains its model")
 
 
 class ReplayRunOut(BaseModel):

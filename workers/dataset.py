@@ -44,7 +44,7 @@ moves an off-centre grasp point to the other side of the object.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from typing import Literal, NamedTuple, Sequence
 
 import cv2
 import numpy as np
@@ -67,6 +67,11 @@ class SampleConfig(BaseModel):
                                 description="positives are rotated by up to this angle either way (rad)")
     symmetric_gripper: bool = Field(False, description="wrap rotations to [-pi/2, pi/2) before "
                                     "clamping the label (grasp after a half turn)")
+    symmetry: Literal["auto", 1, 2, 4] = Field("auto", description="the object's rotational "
+                                               "symmetry seen from above (2: looks the same after a "
+                                               "half turn, 4: after a quarter turn); labels wrap "
+                                               "modulo a turn over this. auto: measured on the "
+                                               "hover frame (object_symmetry)")
     positive_fraction: float = Field(0.5, gt=0.0, lt=1.0, description="share of positives per batch")
     other_demo_fraction: float = Field(0.25, ge=0.0, le=1.0, description="share of the negatives "
                                        "taken from other demonstrations' frames, when there are any")
@@ -111,10 +116,12 @@ class Samples(NamedTuple):
     swapped: torch.Tensor    # N bool: surroundings replaced (context swap)
 
 
-def angle_label(theta: torch.Tensor, symmetric_gripper: bool = False) -> torch.Tensor:
+def angle_label(theta: torch.Tensor, symmetric_gripper: bool = False, symmetry: int = 1) -> torch.Tensor:
     """The Phi label for a crop rotated by ``theta``: wrapped to [-pi, pi) (or [-pi/2, pi/2) for a
-    symmetric gripper), then clamped to [-pi/4, pi/4]."""
-    period = math.pi if symmetric_gripper else 2 * math.pi
+    symmetric gripper or an object that looks the same after a half turn, [-pi/4, pi/4) after a
+    quarter turn), then clamped to [-pi/4, pi/4]."""
+    order = max(symmetry, 2 if symmetric_gripper else 1)
+    period = 2 * math.pi / order
     wrapped = theta - period * torch.floor((theta + period / 2) / period)
     return wrapped.clamp(-PHI_LIMIT, PHI_LIMIT)
 
@@ -124,6 +131,50 @@ def _as_frame(frame: np.ndarray, what: str) -> torch.Tensor:
         return frame_to_tensor(frame)
     except ValueError as exc:
         raise ValueError(f"{what}: {exc}") from None
+
+
+SYMMETRY_RADIUS = 56
+"""px: the disc around the hover frame's centre compared with itself turned (the object)."""
+SYMMETRY_SEARCH = 12
+"""px around the frame's centre searched for the object's centre of rotation."""
+SYMMETRY_THRESHOLD = 0.85
+"""Normalised correlation of the disc with its turned self above which the turn is a symmetry."""
+
+
+def rotation_similarity(frame: np.ndarray, angle_deg: float, radius: int = SYMMETRY_RADIUS,
+                        search: int = SYMMETRY_SEARCH) -> float:
+    """Normalised correlation (1: identical) of the disc of ``radius`` px near the centre of an
+    RGB frame with the same disc turned by ``angle_deg``, the best over centres within ``search``
+    px of the frame's (the object is rarely centred to the pixel: the camera looks at the table
+    from the side of the hand, so a tall object sits a little off the centre)."""
+    height, width = frame.shape[:2]
+    half = radius + search + 2
+    cx, cy = int(round((width - 1) / 2)), int(round((height - 1) / 2))
+    gray = cv2.cvtColor(np.ascontiguousarray(frame[cy - half:cy + half, cx - half:cx + half]),
+                        cv2.COLOR_RGB2GRAY).astype(np.float32)
+    size = gray.shape[1], gray.shape[0]
+    ys, xs = np.mgrid[:size[1], :size[0]]
+    best = -1.0
+    for dy in range(-search, search + 1, 4):
+        for dx in range(-search, search + 1, 4):
+            centre = (half + dx, half + dy)
+            turned = cv2.warpAffine(gray, cv2.getRotationMatrix2D(centre, angle_deg, 1.0), size,
+                                    flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+            disc = (xs - centre[0]) ** 2 + (ys - centre[1]) ** 2 <= radius ** 2
+            a, b = gray[disc] - gray[disc].mean(), turned[disc] - turned[disc].mean()
+            denom = float(np.sqrt((a * a).sum() * (b * b).sum()))
+            best = max(best, float((a * b).sum() / denom) if denom > 0 else 1.0)
+    return best
+
+
+def object_symmetry(frame: np.ndarray, threshold: float = SYMMETRY_THRESHOLD) -> int:
+    """The rotational symmetry of the object at the centre of a hover frame: 4 if it looks the
+    same after a quarter turn (a square brick), 2 after a half turn (a bar), else 1. Where an
+    object looks the same at two angles, the network cannot tell them apart, and labels that
+    differ for the same picture only teach it an average of them."""
+    if rotation_similarity(frame, 180) < threshold:
+        return 1
+    return 4 if rotation_similarity(frame, 90) >= threshold else 2
 
 
 def _frames(frames) -> list[np.ndarray]:
@@ -177,6 +228,9 @@ class SampleGenerator:
         self.sources = [_as_frame(f, f"hover_frames[{i}]") for i, f in enumerate(hover)] + \
                        [_as_frame(f, f"negatives_from[{i}]") for i, f in enumerate(others)]
         self.hover_count = len(hover)
+        symmetry = self.config.symmetry
+        self.symmetry = object_symmetry(hover[0]) if symmetry == "auto" else int(symmetry)
+        """The object's rotational symmetry the angle labels assume (measured or configured)."""
         self.other_count = len(others)
         self.sizes = torch.tensor([[s.shape[3], s.shape[2]] for s in self.sources], dtype=torch.float32)
         self._padded = [_symmetric_pad(s, _PAD) for s in self.sources]
@@ -392,7 +446,8 @@ class SampleGenerator:
         if jitter:
             images = self.jitter(images, generator)
         positive = kind == KIND_POSITIVE
-        label = torch.where(positive, angle_label(rotation, self.config.symmetric_gripper), torch.zeros(n))
+        label = torch.where(positive, angle_label(rotation, self.config.symmetric_gripper, self.symmetry),
+                            torch.zeros(n))
         return Samples(images, positive.float(), label, positive, rotation, centre, kind, source, swapped)
 
 

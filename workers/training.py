@@ -267,6 +267,7 @@ def train(hover_frames: Sequence[np.ndarray] | np.ndarray,
             held_out = SampleGenerator(hover_frames, negatives_from, config.samples).generate(
                 config.eval_samples, torch.Generator().manual_seed(config.eval_seed))
             metrics = evaluate(model, held_out, config.loss)
+            metrics["symmetry"] = float(samples.symmetry)  # what the angle labels assumed
             eval_s = time.perf_counter() - t0
         total = time.perf_counter() - started
         done = iteration - start

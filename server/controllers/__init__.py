@@ -1,7 +1,8 @@
 """Controllers that execute the steps of a demonstration, behind one interface and a registry.
 
-``default_registry()`` has the Joint and Cartesian controllers; smart controllers register
-themselves there too.
+``default_registry(models)`` has the Joint, Cartesian and Smart grasp controllers; the Smart grasp
+controller gets the steps' trained models from ``models`` (``step_id -> GraspModel | None``), and
+replays a pick step without one with the Cartesian controller, saying so in the result.
 """
 
 from server.controllers.base import (
@@ -15,15 +16,22 @@ from server.controllers.base import (
     UnknownController,
 )
 from server.controllers.motion import CartesianController, JointController
+from server.controllers.smart_grasp import GraspModel, ModelSource, ServoConfig, SmartGraspController
 
 # Which controller runs a step when neither the run nor the step says otherwise.
-DEFAULT_CONTROLLERS = {"move": "joint", "pick": "cartesian", "place": "cartesian"}
+DEFAULT_CONTROLLERS = {"move": "joint", "pick": "smart_grasp", "place": "cartesian"}
 
 
-def default_registry() -> ControllerRegistry:
+def no_models(step_id: int) -> None:
+    """A model source without models: every pick falls back to the Cartesian controller."""
+    return None
+
+
+def default_registry(models: ModelSource = no_models, servo: ServoConfig | None = None) -> ControllerRegistry:
     registry = ControllerRegistry()
     registry.register(JointController())
-    registry.register(CartesianController())
+    cartesian = registry.register(CartesianController())
+    registry.register(SmartGraspController(models, servo, fallback=cartesian))
     return registry
 
 
@@ -41,7 +49,11 @@ __all__ = [
     "Controller",
     "ControllerRegistry",
     "DEFAULT_CONTROLLERS",
+    "GraspModel",
     "JointController",
+    "ModelSource",
+    "ServoConfig",
+    "SmartGraspController",
     "Outcome",
     "StepContext",
     "StepResult",

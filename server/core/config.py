@@ -49,7 +49,7 @@ class Settings(BaseSettings):
     events_state_hz: float = Field(20.0, ge=1.0, le=100.0)
     """How often the events WebSocket sends the robot state."""
     default_controllers: dict[str, str] = Field(
-        default_factory=lambda: {"move": "joint", "pick": "cartesian", "place": "cartesian"})
+        default_factory=lambda: {"move": "joint", "pick": "smart_grasp", "place": "cartesian"})
     """Controller per action for steps that neither the run nor the step overrides, e.g.
     ``COBOT_DEFAULT_CONTROLLERS='{"move": "cartesian", "pick": "cartesian", "place": "cartesian"}'``."""
     realtime: bool = True

@@ -11,6 +11,7 @@ from datetime import datetime, timezone
 
 from sqlalchemy import (
     JSON,
+    Boolean,
     CheckConstraint,
     DateTime,
     Float,
@@ -21,6 +22,7 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    false,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -95,6 +97,9 @@ class Step(Base):
     controller: Mapped[str | None] = mapped_column(String(40), nullable=True)
     """Controller override; ``None`` uses the default for the action."""
     frame_id: Mapped[int | None] = mapped_column(ForeignKey("frames.id"), nullable=True, index=True)
+    wants_example: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    """A replay of this pick step missed its object: record another example (seed 001,
+    section 6, active learning); cleared when one is added."""
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
 

@@ -497,6 +497,7 @@ def add_example(session: Session, demonstration_id: int, step_id: int, snapshot:
             raise InvalidRequest(f"step {step_id} is a {step.action!r} step: extra examples belong "
                                  "to pick steps only")
         frame = _store_frame(session, snapshot)
+        step.wants_example = False
         example = Example(step_id=step.id, frame_id=frame.id, ee_position=list(snapshot.ee_position),
                           ee_orientation=list(snapshot.ee_orientation),
                           joint_positions=list(snapshot.joint_positions))

@@ -81,7 +81,9 @@ def result_record(index: int, step: StepTarget, result: StepResult) -> dict:
     return {"index": index, "step_id": step.step_id, "action": step.action,
             "controller": result.controller, "outcome": result.outcome.value,
             "duration": result.duration, "holding_object": result.holding_object,
-            "error": result.error, "details": result.details}
+            "error": result.error, "details": result.details,
+            # a pick that missed asks for another example of the step (seed 001, section 6)
+            "wants_example": step.action == "pick" and result.outcome is Outcome.MISSED}
 
 
 class ReplayEngine:
@@ -109,6 +111,10 @@ class ReplayEngine:
         self._pause = threading.Event()
         self._resume = threading.Event()
         self._stop = threading.Event()
+        self._step_cancel: threading.Event | None = None
+        """The running step's cancellation: set on pause, stop and e-stop, so that a closed-loop
+        controller ends its loop (the others end with their interrupted motion)."""
+        robot_service.on_halt(self._cancel_step)
 
     @property
     def active(self) -> ReplayRun | None:
@@ -144,6 +150,7 @@ class ReplayEngine:
         run = self._require_active()
         self._pause.set()
         self._resume.clear()
+        self._cancel_step()
         self.robot_service.robot.stop()  # the current step is cancelled and redone on resume
         return run
 
@@ -161,6 +168,11 @@ class ReplayEngine:
         self._resume.set()
         self.robot_service.stop()
         return run
+
+    def _cancel_step(self) -> None:
+        cancel = self._step_cancel
+        if cancel is not None:
+            cancel.set()
 
     def wait(self, timeout: float = 60.0) -> ReplayRun | None:
         """Wait for the active run to finish (tests, scripts)."""
@@ -218,7 +230,7 @@ class ReplayEngine:
             except UnknownController as exc:
                 result = StepResult(Outcome.REFUSED, name, 0.0, error=str(exc))
             else:
-                cancel = threading.Event()
+                cancel = self._step_cancel = threading.Event()
                 context = StepContext(robot=self.robot_service.robot, step=current, steps=run.plan.steps,
                                       cancel=cancel, speed=run.plan.speed, emit=self._emitter(run, index))
                 result = controller.execute(context)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from datetime import datetime, timezone
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 
 from server.controllers import StepTarget
 from server.db.database import Database
@@ -94,6 +94,11 @@ class ReplayService:
                 return
             row.status = run.status.value
             row.results = list(run.results)
+            missed = [r["step_id"] for r in run.results
+                      if r["action"] == "pick" and r["outcome"] == "missed" and r["step_id"] is not None]
+            if missed:  # ask the operator for another example of the step (seed 001, section 6)
+                session.execute(update(Step).where(Step.id.in_(missed), Step.wants_example.is_(False))
+                                .values(wants_example=True))
             row.current_index = run.current_index
             row.error = run.error
             if run.finished_at is not None:

@@ -108,6 +108,7 @@ class RobotService:
         self._estop = threading.Event()
         self._kinematics: PandaKinematics | None = None
         self._kinematics_lock = threading.Lock()
+        self._halt_listeners: list[Callable[[], None]] = []
 
     def close(self) -> None:
         """Stop any motion and the camera stream (the robot itself stays connected)."""
@@ -216,6 +217,8 @@ class RobotService:
         request has wound down (a motion still being planned ends without starting)."""
         record = self._current
         running = record if record is not None and not record.done else None
+        for listener in list(self._halt_listeners):
+            listener()
         self.robot.stop()
         if running is not None:
             try:
@@ -224,6 +227,12 @@ class RobotService:
                 pass
             log.info("motion %d (%s) stopped", running.motion_id, running.kind)
         return running
+
+    def on_halt(self, listener: Callable[[], None]) -> None:
+        """Call ``listener`` (quickly, from any thread) whenever the robot is stopped or
+        e-stopped: a closed-loop controller, which commands the arm again and again, must end
+        its loop rather than move on after the stop."""
+        self._halt_listeners.append(listener)
 
     @property
     def estop_engaged(self) -> bool:

@@ -220,3 +220,13 @@ def test_previews_of_a_move_step_or_a_pick_without_hover_frame_are_422_and_unkno
     assert response.status_code == 422 and "no hover frame" in response.json()["detail"]
     assert client.get(url(demo, 999_999, "dataset-preview")).status_code == 404
     assert client.get(url(demo + 1000, pick, "dataset-preview")).status_code == 404
+
+
+# -- the Smart grasp controller's live view ------------------------------------------------------
+
+
+def test_the_live_servo_view_is_404_until_the_smart_grasp_controller_has_run(api):
+    _, client = api
+    for path in ("/api/smart-grasp/live", "/api/smart-grasp/live.png"):
+        response = client.get(path)
+        assert response.status_code == 404 and "replay a pick step" in response.json()["detail"]

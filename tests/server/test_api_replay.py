@@ -145,3 +145,24 @@ def test_changing_a_steps_controller_during_a_run_applies_when_that_step_starts(
     run = wait_finished(client, run_id)
     assert run["status"] == "succeeded"
     assert [r["controller"] for r in run["results"]] == ["joint", "cartesian", "cartesian", "cartesian"]
+
+
+def test_a_pick_that_misses_asks_for_another_example_until_one_is_recorded(client, ready_robot,
+                                                                           demonstration_id, app):
+    # the lego taken away: the pick step (smart grasp by default; without a model it falls back
+    # to Cartesian, as the result says) closes on nothing
+    ready_robot.remove_object("lego")
+    with app.state.database.session() as session:
+        steps = session.get(Demonstration, demonstration_id).steps
+        hover_id, pick_id = steps[0].id, steps[1].id
+    run = wait_finished(client, client.post(f"/api/demonstrations/{demonstration_id}/replay", json={}).json()["id"])
+    pick = run["results"][1]
+    assert run["status"] == "failed" and pick["outcome"] == "missed" and pick["wants_example"] is True
+    assert pick["controller"] == "cartesian" and pick["details"]["fallback_from"] == "smart_grasp"
+    step_url = f"/api/demonstrations/{demonstration_id}/steps/{pick_id}"
+    assert client.get(step_url).json()["wants_example"] is True
+    assert client.get(f"/api/demonstrations/{demonstration_id}/steps/{hover_id}").json()["wants_example"] is False
+
+    recorded = client.post(f"{step_url}/examples", json={})
+    assert recorded.status_code == 201, recorded.text
+    assert client.get(step_url).json()["wants_example"] is False

@@ -56,4 +56,4 @@ def test_default_controllers_must_name_every_action():
 
     with pytest.raises(ValidationError, match="exactly the actions"):
         Settings(default_controllers={"move": "joint"})
-    assert Settings().default_controllers["pick"] == "cartesian"
+    assert Settings().default_controllers["pick"] == "smart_grasp"

@@ -9,11 +9,13 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Query, Request, Response
 
 from server.api.deps import ReadSessionDep, RobotServiceDep
+from server.errors import NotFound
 from server.services import frames, learning
 from server.training_schemas import GraspOut, HeatMapOut
-from workers.graspnet import CROP, STRIDE
+from workers.graspnet import CROP, STRIDE, Grasp
 
 router = APIRouter(prefix="/demonstrations/{demonstration_id}/steps/{step_id}", tags=["training"])
+live_router = APIRouter(prefix="/smart-grasp", tags=["replays"])
 
 PNG = {"content": {"image/png": {}}}
 NOT_FOUND = {"description": "unknown demonstration, step or frame"}
@@ -72,3 +74,34 @@ def dataset_preview(
     (random rotation, crops, colour jitter; default sample settings)."""
     grid = learning.dataset_preview(session, demonstration_id, step_id, n, seed, columns or min(n, 8))
     return Response(frames.encode_png(grid), media_type="image/png", headers={"Cache-Control": "no-store"})
+
+
+def _live_view(request: Request):
+    live = request.app.state.controllers.get("smart_grasp").live
+    if live.rgb is None:
+        raise NotFound("the Smart grasp controller has not run since the server started: replay a "
+                       "pick step with it first")
+    return live
+
+
+@live_router.get("/live", responses={404: {"description": "no Smart grasp servo iteration yet"}})
+def smart_grasp_live(request: Request) -> dict:
+    """The Smart grasp controller's last servo iteration (seed 001, Figures 6 and 10): the step,
+    the best window (Q, position in the frame, Phi), whether the mirrored frame was read, the
+    commanded velocities (vx, vy in m/s in the end-effector frame, the turn in rad/s), and the
+    Q map. The same goes out on /api/events as ``controller`` events of type ``smart_grasp``."""
+    live = _live_view(request)
+    return {"step_id": live.step_id, "at": live.at, **live.details,
+            "shape": list(live.q_map.shape), "q_map": live.q_map.round(DECIMALS).tolist()}
+
+
+@live_router.get("/live.png", response_class=Response, responses={
+    200: {**PNG, "description": "the last servo frame with its Q map and best window"},
+    404: {"description": "no Smart grasp servo iteration yet"}})
+def smart_grasp_live_png(request: Request) -> Response:
+    """The wrist frame of the last servo iteration with the heat map over it."""
+    live = _live_view(request)
+    reading = live.reading
+    grasp = Grasp(reading.row, reading.col, reading.q, reading.phi)
+    png = frames.encode_png(learning.render_heat_map(live.rgb, live.q_map, grasp))
+    return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})

@@ -90,7 +90,7 @@ def test_cancelling_a_step_stops_the_robot_and_reports_cancelled(robot, demonstr
 def test_controller_choice_run_override_beats_step_override_beats_default():
     step = StepTarget(index=1, action="pick", ee_position=(0.5, 0, 0.1), ee_orientation=(1, 0, 0, 0),
                       joint_positions=(0.0,) * 7)
-    assert choose_controller(step) == "cartesian"
+    assert choose_controller(step) == "smart_grasp"  # the default for picks
     overridden = StepTarget(**{**step.__dict__, "controller": "joint"})
     assert choose_controller(overridden) == "joint"
     assert choose_controller(overridden, {1: "cartesian"}) == "cartesian"

@@ -1,0 +1,211 @@
+"""The Smart grasp controller on the simulated Panda: one demonstration of the duck, a shortened
+training through the product's training-run code, then replays with the object moved and turned
+(the reduced ``cobot bench grasp``)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from server.bench.grasp import Placement, Workcell, in_bin, run_trial
+from server.controllers import Outcome, StepContext, StepTarget, default_registry
+from server.controllers.smart_grasp import (
+    GraspModel,
+    ServoConfig,
+    SmartGraspController,
+    bezier_speed,
+    read_frame,
+    relative_target,
+)
+from sim_backend.robot import Pose
+from workers.graspnet import GraspNet, prepare_for_inference
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+
+OBJECT = "duck"
+# (dx, dy, turn in deg) from where the duck was demonstrated: far enough and turned enough that
+# the recorded grasp misses it, one of them beyond the wrist's reach the short way round
+MOVES = [(0.05, -0.04, 75.0), (-0.04, 0.05, -150.0), (0.03, 0.06, 140.0)]
+
+
+@pytest.fixture(scope="module")
+def cell(tmp_path_factory):
+    """A workcell with a demonstration of the duck and its pick step trained (500 iterations)."""
+    cell = Workcell.open(tmp_path_factory.mktemp("grasp"))
+    try:
+        cell.robot.add_object(OBJECT, name=OBJECT, position=(0.5, 0.0), yaw=0.0)
+        cell.robot.wait(0.5)
+        demonstration_id, pick_id, hover = cell.demonstrate(OBJECT)
+        training = cell.train(pick_id, {"iterations": 500, "checkpoint_every": 100})
+        assert training["status"] == "succeeded", training
+        cell.robot.open_gripper()
+        cell.robot.home()
+        cell.demo = (demonstration_id, pick_id, hover)
+        yield cell
+    finally:
+        cell.close()
+
+
+def placement(cell, dx, dy, turn_deg) -> Placement:
+    base = cell.robot.get_object(OBJECT)
+    return Placement(0.5 + dx, 0.0 + dy, base.yaw + math.radians(turn_deg))
+
+
+@pytest.mark.parametrize("move", MOVES, ids=[f"{dx:+.2f},{dy:+.2f},{t:+.0f}deg" for dx, dy, t in MOVES])
+def test_the_smart_replay_puts_the_moved_object_in_the_bin_where_cartesian_misses(cell, move):
+    demonstration_id, pick_id, _ = cell.demo
+    spot = placement(cell, *move)
+    cartesian = run_trial(cell, OBJECT, demonstration_id, pick_id, spot, "cartesian")
+    smart = run_trial(cell, OBJECT, demonstration_id, pick_id, spot, "smart")
+
+    assert not cartesian["success"] and cartesian["pick_controller"] == "cartesian"
+    assert smart["success"], smart
+    assert smart["pick_controller"] == "smart_grasp" and smart["servo_status"] == "converged"
+    assert 0 < smart["search_and_grasp_s"] < 8 and smart["servo_iterations"] >= 2
+
+
+def _at_hover_with_the_object_moved(cell):
+    demonstration_id, pick_id, hover = cell.demo
+    robot = cell.robot
+    robot.open_gripper()
+    robot.home()
+    robot.set_object_pose(OBJECT, (0.55, -0.04), yaw=2.0)
+    robot.wait(0.3)
+    assert robot.move_to_pose(hover).completed
+    return pick_id, hover
+
+
+def _steps(cell, pick_id, hover) -> list[StepTarget]:
+    s = cell.robot.get_state()
+    hover_step = StepTarget(0, "move", hover.position, hover.orientation, s.joint_positions)
+    with cell.database.read_session() as session:
+        from server.db.models import Step
+
+        pick = session.get(Step, pick_id)
+        pick_step = StepTarget(1, "pick", tuple(pick.ee_position), tuple(pick.ee_orientation),
+                               tuple(pick.joint_positions), step_id=pick_id)
+    return [hover_step, pick_step]
+
+
+def test_stop_mid_servo_ends_the_step_and_leaves_the_arm_still(cell):
+    pick_id, hover = _at_hover_with_the_object_moved(cell)
+    steps = _steps(cell, pick_id, hover)
+    controller = cell.replays.engine.registry.get("smart_grasp")
+    iterations = []
+    context = StepContext(robot=cell.robot, step=steps[1], steps=steps, emit=iterations.append)
+    results = []
+    thread = threading.Thread(target=lambda: results.append(controller.execute(context)))
+    thread.start()
+    deadline = time.monotonic() + 60
+    while len(iterations) < 2 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert len(iterations) >= 2 and iterations[0]["type"] == "smart_grasp"
+    context.cancel.set()
+    cell.robot.stop()
+    thread.join(30)
+
+    assert results and results[0].outcome is Outcome.CANCELLED
+    cell.robot.wait(0.3)
+    before = cell.robot.get_state()
+    cell.robot.wait(0.5)
+    after = cell.robot.get_state()
+    assert not after.moving
+    assert np.abs(np.subtract(after.joint_positions, before.joint_positions)).max() < 1e-3
+    assert after.gripper_width > 0.07  # it never closed
+
+
+def test_a_pick_step_without_a_model_falls_back_to_cartesian_and_says_so(cell):
+    pick_id, hover = _at_hover_with_the_object_moved(cell)
+    steps = _steps(cell, pick_id, hover)
+    controller = default_registry().get("smart_grasp")  # no model source: no models
+    result = controller.execute(StepContext(robot=cell.robot, step=steps[1], steps=steps))
+    assert result.controller == "cartesian"
+    assert result.details["fallback_from"] == "smart_grasp"
+    assert f"pick step {pick_id} has no trained model" in result.details["fallback_reason"]
+
+
+def test_the_live_view_shows_the_last_servo_iteration(cell):
+    controller = cell.replays.engine.registry.get("smart_grasp")
+    live = controller.live
+    assert live.rgb is not None and live.q_map.shape == (23, 33)
+    assert live.details["q"] > controller.config.min_quality
+
+
+# -- pieces --------------------------------------------------------------------------------------
+
+
+def test_the_bezier_speed_profile_starts_brisk_and_saturates_smoothly():
+    assert bezier_speed(0.0) == 0.0 and bezier_speed(1.0) == pytest.approx(1.0) and bezier_speed(3.0) == 1.0
+    values = [bezier_speed(u) for u in np.linspace(0, 1, 50)]
+    assert all(b > a for a, b in zip(values, values[1:]))
+    assert bezier_speed(0.01) / 0.01 == pytest.approx(1.8, rel=0.05)
+    assert (bezier_speed(1.0) - bezier_speed(0.99)) / 0.01 < 0.05
+
+
+def test_the_relative_motion_is_the_demonstrated_one_in_the_end_effector_frame():
+    down = (1.0, 0.0, 0.0, 0.0)
+    hover, target = Pose((0.5, 0.0, 0.3), down), Pose((0.5, 0.0, 0.05), down)
+    same = relative_target(hover, target, hover)
+    assert np.allclose(same.position, target.position) and np.allclose(np.abs(same.orientation), down)
+    # from a hover turned 90 deg about the vertical and moved, the approach still goes straight down
+    turned = Pose((0.6, 0.1, 0.3), (math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0))
+    moved = relative_target(hover, target, turned)
+    assert np.allclose(moved.position, (0.6, 0.1, 0.05), atol=1e-9)
+    assert np.allclose(np.abs(moved.orientation), np.abs(turned.orientation), atol=1e-9)
+
+
+def test_a_mirrored_reading_is_given_in_the_frame_as_taken():
+    model = prepare_for_inference(GraspNet())
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    plain, q_plain, _ = read_frame(model, frame)
+    turned, q_turned, _ = read_frame(model, np.ascontiguousarray(frame[::-1, ::-1]), mirrored=True)
+    # reading a frame turned by 180 deg mirrored is reading the original plainly (the same maps),
+    # with the position given in the turned frame
+    assert np.allclose(q_plain, q_turned, atol=1e-5) and plain.phi == pytest.approx(turned.phi, abs=1e-6)
+    assert (turned.x, turned.y) == pytest.approx((639 - plain.x, 479 - plain.y), abs=1e-3)
+
+
+def test_a_servo_that_loses_the_object_fails(cell):
+    pick_id, hover = _at_hover_with_the_object_moved(cell)
+    steps = _steps(cell, pick_id, hover)
+    cell.robot.set_object_pose(OBJECT, (0.2, 0.45), yaw=0.0)  # far out of view
+    cell.robot.wait(0.3)
+    model = cell.replays.engine.registry.get("smart_grasp").models(pick_id)
+    controller = SmartGraspController(lambda step_id: model, ServoConfig(min_quality=0.9))
+    result = controller.execute(StepContext(robot=cell.robot, step=steps[1], steps=steps))
+    assert result.outcome is Outcome.FAILED and "not in view" in result.error
+    assert isinstance(model, GraspModel) and not in_bin(cell.robot, OBJECT)
+
+
+def test_an_e_stop_mid_servo_ends_the_replay_and_the_servo_with_it(cell):
+    demonstration_id, pick_id, _ = cell.demo
+    robot, controller = cell.robot, cell.replays.engine.registry.get("smart_grasp")
+    robot.open_gripper()
+    robot.home()
+    robot.set_object_pose(OBJECT, (0.55, -0.04), yaw=2.0)
+    robot.wait(0.3)
+    controller.live = type(controller.live)()  # forget earlier servos
+    cell.replays.start(demonstration_id)
+    deadline = time.monotonic() + 60
+    while controller.live.details.get("iteration", 0) < 2 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert controller.live.details.get("iteration", 0) >= 2, "the servo did not start"
+    try:
+        cell.service.estop()
+        run = cell.replays.engine.wait(timeout=30)
+        assert run.status.value == "stopped"
+        iterations = controller.live.details["iteration"]
+        robot.wait(0.5)
+        before = robot.get_state()
+        robot.wait(0.5)
+        after = robot.get_state()
+        assert controller.live.details["iteration"] == iterations  # the servo loop ended
+        assert np.abs(np.subtract(after.joint_positions, before.joint_positions)).max() < 1e-3
+        assert after.gripper_width > 0.07
+    finally:
+        cell.service.clear_estop()
