@@ -70,6 +70,9 @@ class ServoConfig:
     """A frame whose best Q is below this does not show the object."""
     timeout_s: float = 8.0
     """Robot time after which the search is given up (the step fails)."""
+    choose_within_px: float = 40.0
+    """Which reading to servo on (plain or mirrored) is chosen afresh each iteration until the
+    object is this close to the image centre."""
     wrist_margin: float = 0.15
     """rad before the wrist's limit at which the controller turns to the mirrored reading."""
     bezier: tuple[float, float] = (0.6, 1.0)
@@ -245,7 +248,7 @@ class SmartGraspController(Controller):
         c, robot = self.config, context.robot
         start = robot.get_state().time
         mirrored: bool | None = None
-        iterations, switched = 0, False
+        iterations, switched, flips, last_sign = 0, False, 0, 0.0
         forced = 0.0  # turning the long way round: the direction, while the reading is saturated
         error_px = phi = float("nan")
         while True:
@@ -255,7 +258,8 @@ class SmartGraspController(Controller):
             state = robot.get_state()
             rgb = frame.rgb
             height, width = rgb.shape[:2]
-            if mirrored is None:
+            if mirrored is None or (not switched and error_px > c.choose_within_px):
+                # chosen again until the object is near the centre, where the reading is best
                 mirrored = self._choose_reading(model.model, rgb, state.joint_positions[WRIST_JOINT])
             reading, q_map, angle_map = read_frame(model.model, rgb, mirrored)
             wrist = state.joint_positions[WRIST_JOINT]
@@ -263,6 +267,17 @@ class SmartGraspController(Controller):
             # counter-clockwise by a (and joint 7 by +a): an object seen turned by phi needs -phi.
             turn = -reading.phi
             saturated = abs(reading.phi) > PHI_LIMIT - 0.05
+            if saturated:
+                sign = math.copysign(1.0, reading.phi)
+                flips += last_sign != 0 and sign != last_sign
+                last_sign = sign
+                if flips >= 2 and not switched and not forced:
+                    # saturated one way, then the other: the object is seen half a turn from the
+                    # demonstration, where the reading is ambiguous; the other reading is not
+                    mirrored, switched = not mirrored, True
+                    reading, q_map, angle_map = read_frame(model.model, rgb, mirrored)
+                    turn = -reading.phi
+                    saturated = abs(reading.phi) > PHI_LIMIT - 0.05
             if (not switched and abs(reading.phi) > c.angle_tolerance_rad
                     and abs(wrist + math.copysign(c.wrist_margin, turn)) > WRIST_LIMIT):
                 # The wrist can't turn further this way: go the other way round, on the mirrored
