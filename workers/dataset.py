@@ -137,7 +137,7 @@ SYMMETRY_RADIUS = 56
 """px: the disc around the hover frame's centre compared with itself turned (the object)."""
 SYMMETRY_SEARCH = 12
 """px around the frame's centre searched for the object's centre of rotation."""
-SYMMETRY_THRESHOLD = 0.85
+SYMMETRY_THRESHOLD = 0.9
 """Normalised correlation of the disc with its turned self above which the turn is a symmetry."""
 
 
@@ -148,10 +148,14 @@ def rotation_similarity(frame: np.ndarray, angle_deg: float, radius: int = SYMME
     px of the frame's (the object is rarely centred to the pixel: the camera looks at the table
     from the side of the hand, so a tall object sits a little off the centre)."""
     height, width = frame.shape[:2]
+    cx, cy = width // 2, height // 2
+    radius = min(radius, min(cx, cy, width - cx, height - cy) - search - 2)  # small frame, small disc
+    if radius < 8:
+        return -1.0
     half = radius + search + 2
-    cx, cy = int(round((width - 1) / 2)), int(round((height - 1) / 2))
     gray = cv2.cvtColor(np.ascontiguousarray(frame[cy - half:cy + half, cx - half:cx + half]),
                         cv2.COLOR_RGB2GRAY).astype(np.float32)
+    gray = cv2.GaussianBlur(gray, (0, 0), 2.0)  # sensor noise is no part of the object's shape
     size = gray.shape[1], gray.shape[0]
     ys, xs = np.mgrid[:size[1], :size[0]]
     best = -1.0
@@ -171,7 +175,9 @@ def object_symmetry(frame: np.ndarray, threshold: float = SYMMETRY_THRESHOLD) ->
     """The rotational symmetry of the object at the centre of a hover frame: 4 if it looks the
     same after a quarter turn (a square brick), 2 after a half turn (a bar), else 1. Where an
     object looks the same at two angles, the network cannot tell them apart, and labels that
-    differ for the same picture only teach it an average of them."""
+    differ for the same picture only teach it an average of them. The whole disc is compared,
+    so a strongly textured table around a small object reads as no symmetry (1: the labels of
+    the paper, the safe side); configure ``symmetry`` then."""
     if rotation_similarity(frame, 180) < threshold:
         return 1
     return 4 if rotation_similarity(frame, 90) >= threshold else 2

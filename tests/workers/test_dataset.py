@@ -273,3 +273,26 @@ def test_the_synthetic_table_keeps_its_distractors_away_from_the_object():
     assert (frame[~around] == table[~around]).all() and mask.sum() > 1500
     assert not synthetic.clear_spot(*[(d.x, d.y) for d in synthetic.distractors(0)][0])
     assert synthetic.clear_spot(319.5, 239.5)
+
+
+def test_object_symmetry_is_measured_on_the_hover_frame(hover):
+    from workers.dataset import object_symmetry, rotation_similarity
+
+    frame, _ = hover
+    assert object_symmetry(frame) == 1  # the synthetic object has a stripe at one end
+    # a plain table with sensor noise, as in the simulator's wrist camera
+    table = np.clip(np.random.default_rng(0).normal(150, 4, (480, 640, 3)), 0, 255).astype(np.uint8)
+    square, bar = table.copy(), table.copy()
+    cv2.rectangle(square, (300, 220), (339, 259), (30, 160, 200), -1)   # looks the same a quarter turn on
+    cv2.rectangle(bar, (270, 228), (369, 251), (30, 160, 200), -1)      # and a bar half a turn on
+    assert object_symmetry(square) == 4 and object_symmetry(bar) == 2
+    assert rotation_similarity(square[:130, :130], 90) <= 1.0  # a small frame is measured on a smaller disc
+
+
+def test_labels_wrap_with_the_object_s_symmetry(hover):
+    theta = torch.tensor([0.3, 0.3 + math.pi / 2, 0.3 + math.pi, -0.3 - math.pi])
+    torch.testing.assert_close(angle_label(theta, symmetry=4), torch.tensor([0.3, 0.3, 0.3, -0.3]))
+    torch.testing.assert_close(angle_label(theta, symmetry=2),
+                               torch.tensor([0.3, -math.pi / 4, 0.3, -0.3]))
+    frame, _ = hover
+    assert SampleGenerator([frame], config=SampleConfig(symmetry=2)).symmetry == 2
