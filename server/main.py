@@ -23,6 +23,7 @@ import anyio
 from fastapi import FastAPI
 
 from server.api.routes import api_router
+from server.api.routes.ui import mount_frontend
 from server.core.config import Settings
 from server.db.database import Database
 from server.errors import install_exception_handlers
@@ -137,4 +138,5 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
     app.state.thumbnails = ThumbnailCache()
     install_exception_handlers(app)
     app.include_router(api_router)
+    mount_frontend(app)  # after the API: /api/... always wins
     return app
