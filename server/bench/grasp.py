@@ -295,6 +295,7 @@ def run(argv: list[str]) -> int:
                         bar.update(1)
                     entry[variant] = {**summarise(trials), "runs": trials}
                 results["objects"][name] = entry
+                write_json(args.json, results)  # so far: a run cut short keeps what it measured
             bar.close()
         finally:
             cell.close()

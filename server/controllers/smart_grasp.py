@@ -48,6 +48,10 @@ from workers.graspnet import PHI_LIMIT, GraspNet, cell_to_pixel, decode_angle, f
 
 log = logging.getLogger(__name__)
 
+TRACK_RADIUS_PX = 64.0
+"""Once the servo has found the object, it follows the best window within this many pixels of
+where it saw the object last (the object moves less than that between two frames), so another
+object in view cannot take over."""
 WRIST_JOINT = 6
 WRIST_LIMIT = 2.8973
 """Franka's joint 7 limit, rad (either way)."""
@@ -110,9 +114,13 @@ def _refine(values: np.ndarray, index: int) -> float:
     return float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5)) if denom < 0 else 0.0
 
 
-def read_frame(model: GraspNet, rgb: np.ndarray, mirrored: bool = False) -> tuple[Reading, np.ndarray, np.ndarray]:
+def read_frame(model: GraspNet, rgb: np.ndarray, mirrored: bool = False,
+               near: tuple[float, float] | None = None, radius_px: float = TRACK_RADIUS_PX,
+               ) -> tuple[Reading, np.ndarray, np.ndarray]:
     """Run the network on a frame (turned by 180 deg first if ``mirrored``); returns the reading
-    in the coordinates of the frame as given, and the (q, angle) maps of the frame used."""
+    in the coordinates of the frame as given, and the (q, angle) maps of the frame used. With
+    ``near`` (x, y in the frame as given), the best window within ``radius_px`` of it: the object
+    being servoed on, not another one elsewhere in view."""
     image = rgb[::-1, ::-1] if mirrored else rgb
     x = frame_to_tensor(np.ascontiguousarray(image))
     if model.features[0].weight.is_contiguous(memory_format=torch.channels_last):
@@ -121,7 +129,16 @@ def read_frame(model: GraspNet, rgb: np.ndarray, mirrored: bool = False) -> tupl
         out = model(x)[0]
     q_map = out[0].numpy()
     angle_map = decode_angle(out[1], out[2]).numpy()
-    row, col = np.unravel_index(int(np.argmax(q_map)), q_map.shape)
+    search = q_map
+    if near is not None:
+        height, width = rgb.shape[:2]
+        nx, ny = (width - 1 - near[0], height - 1 - near[1]) if mirrored else near
+        rows, cols = np.mgrid[:q_map.shape[0], :q_map.shape[1]]
+        cx, cy = cell_to_pixel(rows, cols)
+        inside = np.maximum(np.abs(cx - nx), np.abs(cy - ny)) <= radius_px
+        if inside.any():
+            search = np.where(inside, q_map, -np.inf)
+    row, col = np.unravel_index(int(np.argmax(search)), q_map.shape)
     dr, dc = _refine(q_map[:, col], row), _refine(q_map[row], col)
     px, py = cell_to_pixel(row + dr, col + dc)
     if mirrored:
@@ -250,6 +267,7 @@ class SmartGraspController(Controller):
         mirrored: bool | None = None
         iterations, switched, flips, last_sign = 0, False, 0, 0.0
         forced = 0.0  # turning the long way round: the direction, while the reading is saturated
+        near: tuple[float, float] | None = None  # where the object was seen last
         error_px = phi = float("nan")
         while True:
             if context.cancel.is_set():
@@ -260,8 +278,8 @@ class SmartGraspController(Controller):
             height, width = rgb.shape[:2]
             if mirrored is None or (not switched and error_px > c.choose_within_px):
                 # chosen again until the object is near the centre, where the reading is best
-                mirrored = self._choose_reading(model.model, rgb, state.joint_positions[WRIST_JOINT])
-            reading, q_map, angle_map = read_frame(model.model, rgb, mirrored)
+                mirrored = self._choose_reading(model.model, rgb, state.joint_positions[WRIST_JOINT], near)
+            reading, q_map, angle_map = read_frame(model.model, rgb, mirrored, near)
             wrist = state.joint_positions[WRIST_JOINT]
             # Turning the end effector by +a about its approach axis turns the image content
             # counter-clockwise by a (and joint 7 by +a): an object seen turned by phi needs -phi.
@@ -275,7 +293,7 @@ class SmartGraspController(Controller):
                     # saturated one way, then the other: the object is seen half a turn from the
                     # demonstration, where the reading is ambiguous; the other reading is not
                     mirrored, switched = not mirrored, True
-                    reading, q_map, angle_map = read_frame(model.model, rgb, mirrored)
+                    reading, q_map, angle_map = read_frame(model.model, rgb, mirrored, near)
                     turn = -reading.phi
                     saturated = abs(reading.phi) > PHI_LIMIT - 0.05
             if (not switched and abs(reading.phi) > c.angle_tolerance_rad
@@ -284,7 +302,7 @@ class SmartGraspController(Controller):
                 # reading (an object without symmetry), or on the same one (a model trained for
                 # a symmetric object reads the same either way) until it no longer saturates.
                 switched = True
-                other, other_q, other_angle = read_frame(model.model, rgb, not mirrored)
+                other, other_q, other_angle = read_frame(model.model, rgb, not mirrored, near)
                 if abs(other.phi - reading.phi) > 0.2 and other.q >= c.min_quality:
                     mirrored, reading, q_map, angle_map = not mirrored, other, other_q, other_angle
                     turn = -reading.phi
@@ -296,6 +314,7 @@ class SmartGraspController(Controller):
                 else:
                     forced = 0.0
             iterations += 1
+            near = (reading.x, reading.y)
             ex, ey = reading.x - (width - 1) / 2, reading.y - (height - 1) / 2
             error_px, phi = math.hypot(ex, ey), reading.phi
             converged = error_px <= c.position_tolerance_px and abs(phi) <= c.angle_tolerance_rad
@@ -320,12 +339,13 @@ class SmartGraspController(Controller):
             robot.set_ee_velocity((vx, vy, 0.0), omega, frame="tool", duration=1.5 * c.period_s)
             robot.wait(c.period_s)
 
-    def _choose_reading(self, model: GraspNet, rgb: np.ndarray, wrist: float) -> bool:
+    def _choose_reading(self, model: GraspNet, rgb: np.ndarray, wrist: float,
+                        near: tuple[float, float] | None = None) -> bool:
         """Whether to servo on the mirrored frame: when it needs the smaller turn (its angle is
         not saturated and the plain one is), or, both saturated, when the plain turn's direction
         has less room left at the wrist."""
-        plain, _, _ = read_frame(model, rgb, False)
-        mirror, _, _ = read_frame(model, rgb, True)
+        plain, _, _ = read_frame(model, rgb, False, near)
+        mirror, _, _ = read_frame(model, rgb, True, (plain.x, plain.y))  # the same object
         saturated = PHI_LIMIT - 0.1
         if abs(plain.phi) <= saturated or mirror.q < self.config.min_quality:
             return False
