@@ -27,8 +27,7 @@ import httpx
 import numpy as np
 from tqdm import tqdm
 
-from server.bench.common import machine_description, write_json
-from server.process import ServerProcess
+from server.bench.common import machine_description, start_server, write_json
 
 
 def summary(times: list[float]) -> dict:
@@ -57,11 +56,7 @@ def run(argv: list[str]) -> int:
 
     results: dict = {"machine": machine_description(), "command": "cobot bench api " + " ".join(argv)}
     with tempfile.TemporaryDirectory(prefix="cobot-bench-api-") as data_dir:
-        server = ServerProcess(data_dir, {"COBOT_DATABASE_URL": ""})
-        try:
-            server.start()
-        except RuntimeError as exc:
-            raise SystemExit(f"cobot bench api: {exc}") from None
+        server = start_server(data_dir, {"COBOT_DATABASE_URL": ""}, "cobot bench api")
         try:
             with httpx.Client(base_url=server.url, timeout=60) as client:
                 demo = client.post("/api/demonstrations", json={"name": "bench"}).json()

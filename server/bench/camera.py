@@ -30,9 +30,8 @@ import time
 import httpx
 import numpy as np
 
-from server.bench.common import machine_description, write_json
+from server.bench.common import machine_description, start_server, write_json
 from server.core.config import Settings
-from server.process import ServerProcess
 
 BOUNDARY = b"--frame\r\n"
 
@@ -117,11 +116,7 @@ def run(argv: list[str]) -> int:
     results: dict = {"machine": machine_description(), "command": "cobot bench camera " + " ".join(argv),
                      "camera_fps_setting": Settings().camera_fps}  # the server inherits this environment
     with tempfile.TemporaryDirectory(prefix="cobot-bench-camera-") as data_dir:
-        server = ServerProcess(data_dir, {"COBOT_DATABASE_URL": "", "COBOT_AUTO_TRAIN": "0"})
-        try:
-            server.start()
-        except RuntimeError as exc:
-            raise SystemExit(f"cobot bench camera: {exc}") from None
+        server = start_server(data_dir, {"COBOT_DATABASE_URL": "", "COBOT_AUTO_TRAIN": "0"}, "cobot bench camera")
         try:
             with httpx.Client(base_url=server.url, timeout=60) as client:
                 demo = client.post("/api/demonstrations", json={"name": "bench camera"}).json()

@@ -30,3 +30,15 @@ def write_json(path: str | None, results: dict) -> None:
     if path:
         with open(path, "w") as f:
             json.dump(results, f, indent=2)
+
+
+def start_server(data_dir: str, env: dict[str, str], prog: str):
+    """A ``cobot serve`` (:class:`server.process.ServerProcess`) on ``data_dir``, started and
+    healthy; exits the benchmark ``prog`` with the server's log if it does not start."""
+    from server.process import ServerProcess
+
+    server = ServerProcess(data_dir, env)
+    try:
+        return server.start()
+    except RuntimeError as exc:
+        raise SystemExit(f"{prog}: {exc}") from None
