@@ -205,6 +205,24 @@ def _symmetric_pad(image: torch.Tensor, pad: int) -> torch.Tensor:
     return torch.cat([image[:, :, :, :pad].flip(3), image, image[:, :, :, -pad:].flip(3)], 3)
 
 
+def window_theta(centre: torch.Tensor, rotation: torch.Tensor, width, height) -> torch.Tensor:
+    """``affine_grid`` matrices (N x 2 x 3, ``align_corners=False``) for 128x128 windows centred
+    at ``centre`` (N x 2, pixel centres at integer coordinates) of a ``width`` x ``height`` image
+    and turned by ``rotation`` (N, rad): output (u, v) around the window's centre samples the image
+    at centre + R(theta) (u, v), which turns the content counter-clockwise on screen (y down) by
+    theta: a crop the network reads as turned by theta."""
+    n = len(centre)
+    cos, sin = torch.cos(rotation), torch.sin(rotation)
+    theta = torch.empty(n, 2, 3)
+    theta[:, 0, 0] = CROP * cos / width
+    theta[:, 0, 1] = -CROP * sin / width
+    theta[:, 0, 2] = (2 * centre[:, 0] + 1) / width - 1
+    theta[:, 1, 0] = CROP * sin / height
+    theta[:, 1, 1] = CROP * cos / height
+    theta[:, 1, 2] = (2 * centre[:, 1] + 1) / height - 1
+    return theta
+
+
 def _affine_grid(theta: torch.Tensor) -> torch.Tensor:
     """``F.affine_grid(theta, (N, 3, 128, 128), align_corners=False)`` as two broadcast sums, which
     is about twice as fast as its batched matrix product on 3-vectors."""
@@ -216,6 +234,17 @@ def _affine_grid(theta: torch.Tensor) -> torch.Tensor:
         torch.add(a * xs + c, b * ys, out=grid[..., k])
     return grid
 
+
+
+def rotated_windows(frame: torch.Tensor, centre: torch.Tensor, rotation: torch.Tensor) -> torch.Tensor:
+    """128x128 windows of one frame (1 x 3 x H x W float), centred at ``centre`` (N x 2) and turned
+    by ``rotation`` (N) as the samples are (:func:`window_theta`), the frame continued by mirroring
+    beyond its edges: N x 3 x 128 x 128."""
+    padded = _symmetric_pad(frame, _PAD)
+    height, width = padded.shape[2:]
+    grid = _affine_grid(window_theta(centre + _PAD, rotation, width, height))
+    return F.grid_sample(padded.expand(len(centre), -1, -1, -1), grid, mode="bilinear",
+                         padding_mode="border", align_corners=False)
 
 class SampleGenerator:
     """Draws labelled, augmented crops from a step's hover frames.
@@ -368,18 +397,8 @@ class SampleGenerator:
     def _crops(self, source: torch.Tensor, centre: torch.Tensor, rotation: torch.Tensor) -> torch.Tensor:
         """Rotated crops, one ``affine_grid`` + ``grid_sample`` per source frame."""
         n = len(source)
-        cos, sin = torch.cos(rotation), torch.sin(rotation)
         w, h = (self.sizes[source] + 2 * _PAD).unbind(1)
-        centre = centre + _PAD
-        # Output (u, v) around the crop centre samples the source at centre + R(theta) (u, v),
-        # which turns the content counter-clockwise on screen (y down) by theta.
-        theta = torch.empty(n, 2, 3)
-        theta[:, 0, 0] = CROP * cos / w
-        theta[:, 0, 1] = -CROP * sin / w
-        theta[:, 0, 2] = (2 * centre[:, 0] + 1) / w - 1
-        theta[:, 1, 0] = CROP * sin / h
-        theta[:, 1, 1] = CROP * cos / h
-        theta[:, 1, 2] = (2 * centre[:, 1] + 1) / h - 1
+        theta = window_theta(centre + _PAD, rotation, w, h)
         images = None
         for index in torch.unique(source).tolist():
             rows = (source == index).nonzero().squeeze(1)

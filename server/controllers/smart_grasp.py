@@ -35,7 +35,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 import torch
@@ -44,7 +44,8 @@ from sim_backend.robot import MotionRefused, MotionStatus, Pose, RobotError
 
 from server.controllers.base import Controller, Outcome, StepContext, StepResult
 from server.controllers.motion import CartesianController, finish_step
-from workers.graspnet import PHI_LIMIT, GraspNet, cell_to_pixel, decode_angle, frame_to_tensor
+from workers.dataset import rotated_windows
+from workers.graspnet import CROP, PHI_LIMIT, GraspNet, cell_to_pixel, decode_angle, frame_to_tensor
 
 log = logging.getLogger(__name__)
 
@@ -75,10 +76,10 @@ class ServoConfig:
     timeout_s: float = 8.0
     """Robot time after which the search is given up (the step fails)."""
     choose_within_px: float = 40.0
-    """Which reading to servo on (plain or mirrored) is chosen afresh each iteration until the
-    object is this close to the image centre."""
+    """The turn is planned when the object is first seen, and again when it first comes this close
+    to the image centre, where the view of it is best."""
     wrist_margin: float = 0.15
-    """rad before the wrist's limit at which the controller turns to the mirrored reading."""
+    """rad the planned turn keeps from the wrist's limit."""
     bezier: tuple[float, float] = (0.6, 1.0)
     """Inner control values of the cubic Bézier speed profile from (0, 0) to (1, 1)."""
 
@@ -105,13 +106,25 @@ class Reading(NamedTuple):
     col: int
 
 
-def _refine(values: np.ndarray, index: int) -> float:
-    """Sub-cell offset of a maximum from the parabola through it and its two neighbours."""
-    if index <= 0 or index >= len(values) - 1:
-        return 0.0
-    left, centre, right = values[index - 1], values[index], values[index + 1]
-    denom = left - 2 * centre + right
-    return float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5)) if denom < 0 else 0.0
+def _plateau_centre(q_map: np.ndarray, row: int, col: int, radius: int = 2) -> tuple[float, float]:
+    """Sub-cell position (row, col) of the maximum at ``(row, col)``: the centroid of the cells
+    around it by how far their Q rises above half the maximum, taken again around the first
+    centroid (the arg-max may sit at the plateau's edge). A trained map is often saturated (Q = 1.0)
+    over a few neighbouring cells, where a parabola through the maximum says nothing and the
+    arg-max jumps between them from frame to frame; the plateau's centroid stays put."""
+    floor = 0.5 * q_map[row, col]
+    centre = (float(row), float(col))
+    for _ in range(2):
+        r, c = int(round(centre[0])), int(round(centre[1]))
+        r0, c0 = max(r - radius, 0), max(c - radius, 0)
+        patch = q_map[r0:r + radius + 1, c0:c + radius + 1]
+        weights = np.clip(patch - floor, 0.0, None)
+        total = float(weights.sum())
+        if total <= 0.0:
+            break
+        rows, cols = np.mgrid[r0:r0 + patch.shape[0], c0:c0 + patch.shape[1]]
+        centre = float((weights * rows).sum() / total), float((weights * cols).sum() / total)
+    return centre
 
 
 def read_frame(model: GraspNet, rgb: np.ndarray, mirrored: bool = False,
@@ -139,12 +152,127 @@ def read_frame(model: GraspNet, rgb: np.ndarray, mirrored: bool = False,
         if inside.any():
             search = np.where(inside, q_map, -np.inf)
     row, col = np.unravel_index(int(np.argmax(search)), q_map.shape)
-    dr, dc = _refine(q_map[:, col], row), _refine(q_map[row], col)
-    px, py = cell_to_pixel(row + dr, col + dc)
+    px, py = cell_to_pixel(*_plateau_centre(q_map, row, col))
     if mirrored:
         height, width = rgb.shape[:2]
         px, py = width - 1 - px, height - 1 - py
     return Reading(px, py, float(q_map[row, col]), float(angle_map[row, col]), int(row), int(col)), q_map, angle_map
+
+
+TURN_SEARCH_STEPS = 36
+"""Turns of the object's window tried to find how far the object lies turned (every 10 deg)."""
+FINE_TURN_RAD = math.radians(20)
+"""Closer than this to the planned turn, the servo turns by the network's reading at the object."""
+
+
+def turned_about_approach(reference: Sequence[float], now: Sequence[float]) -> float:
+    """How far the end effector at orientation ``now`` is turned about its approach (z) axis from
+    ``reference``, rad in (-pi, pi] (right-handed about the approach axis)."""
+    x_ref, x_now = rotate_vector(reference, (1.0, 0.0, 0.0)), rotate_vector(now, (1.0, 0.0, 0.0))
+    z_now = rotate_vector(now, (0.0, 0.0, 1.0))
+    return math.atan2(float(np.dot(np.cross(x_ref, x_now), z_now)), float(np.dot(x_ref, x_now)))
+
+
+def wrap_angle(angle: float) -> float:
+    return math.remainder(angle, 2 * math.pi)
+
+
+def turn_estimates(model: GraspNet, rgb: np.ndarray, x: float, y: float, betas: torch.Tensor,
+                   min_quality: float = 0.3) -> list[float]:
+    """The turns (rad) the object whose window is centred at ``(x, y)`` needs, one from each turn
+    ``beta`` of the window for which the network's reading is within range (see
+    :func:`turn_candidates`)."""
+    reach = math.ceil(CROP / math.sqrt(2)) + 2  # a turned window's corners reach this far
+    height, width = rgb.shape[:2]
+    left, top = max(int(x) - reach, 0), max(int(y) - reach, 0)
+    local = rgb[top:min(int(y) + reach + 1, height), left:min(int(x) + reach + 1, width)]
+    centre = torch.tensor([[x - left, y - top]], dtype=torch.float32).expand(len(betas), 2)
+    windows = rotated_windows(frame_to_tensor(local), centre, betas)
+    if model.features[0].weight.is_contiguous(memory_format=torch.channels_last):
+        windows = windows.contiguous(memory_format=torch.channels_last)
+    with torch.inference_mode():
+        out = model(windows)[:, :, 0, 0]
+    phi = decode_angle(out[:, 1], out[:, 2])
+    usable = (phi.abs() < PHI_LIMIT - 0.1) & (out[:, 0] >= min_quality)
+    return [wrap_angle(float(b - f)) for b, f, ok in zip(betas, phi, usable) if ok]
+
+
+def turn_candidates(model: GraspNet, rgb: np.ndarray, x: float, y: float, min_quality: float = 0.3,
+                    steps: int = TURN_SEARCH_STEPS) -> list[float]:
+    """End-effector turns about the approach axis (rad, in (-pi, pi]) that would bring the object
+    whose window is centred at ``(x, y)`` to its demonstrated orientation, most certain first.
+
+    The network reads angles only within +-45 deg (beyond, its reading saturates, and half a turn
+    from the demonstration it is ambiguous), so the window is turned in software by ``beta`` all
+    the way round, as the training samples were: turned by ``beta``, an object turned by ``a``
+    reads ``a + beta`` wherever that is within range, and every such reading says the object needs
+    the turn ``beta - reading = -a``. Those estimates agree in clusters: one for an object without
+    symmetry, two or four for a model trained for a symmetric one; each cluster's mean is a
+    candidate (readings where the reading falls, at the ambiguous half turn, scatter and form
+    none)."""
+    betas = torch.arange(steps, dtype=torch.float32) * (2 * math.pi / steps) - math.pi
+    clusters = cluster_turns(turn_estimates(model, rgb, x, y, betas, min_quality))
+    return [_circular_mean(c) for c in clusters if len(c) >= 3]
+
+
+def fine_turn(model: GraspNet, rgb: np.ndarray, x: float, y: float, expected: float,
+              min_quality: float = 0.3) -> float | None:
+    """The turn the object needs, measured near the ``expected`` one (rad): the mean of the
+    estimates from nine turns of the window within 40 deg of it, a steadier figure than one
+    reading of the network; ``None`` if no estimate is within range."""
+    betas = expected + torch.linspace(-math.radians(40), math.radians(40), 9)
+    estimates = turn_estimates(model, rgb, x, y, betas, min_quality)
+    near = [e for e in estimates if abs(wrap_angle(e - expected)) < PHI_LIMIT + 0.2]
+    return _circular_mean(near) if near else None
+
+
+def cluster_turns(estimates: Sequence[float], tolerance: float = 0.25) -> list[list[float]]:
+    """Estimates grouped where they agree within ``tolerance`` (rad, circularly), largest first."""
+    clusters: list[list[float]] = []
+    for estimate in sorted(estimates):
+        for cluster in clusters:
+            if abs(wrap_angle(estimate - _circular_mean(cluster))) < tolerance:
+                cluster.append(estimate)
+                break
+        else:
+            clusters.append([estimate])
+    # the first and last of the sorted estimates may belong together across +-pi
+    if len(clusters) > 1 and abs(wrap_angle(_circular_mean(clusters[0]) - _circular_mean(clusters[-1]))) < tolerance:
+        clusters[0] += clusters.pop()
+    return sorted(clusters, key=len, reverse=True)
+
+
+def _circular_mean(angles: Sequence[float]) -> float:
+    return math.atan2(sum(math.sin(a) for a in angles), sum(math.cos(a) for a in angles))
+
+
+class TurnPlan(NamedTuple):
+    """How the servo turns the end effector: by ``turn`` from the orientation it started servoing
+    in, then on the network's reading of the plain or ``mirrored`` frame."""
+
+    turn: float
+    mirrored: bool
+
+
+def plan_turn(candidates: Sequence[float], wrist: float, turned: float, margin: float,
+              mirror_penalty: float = 0.5) -> TurnPlan | None:
+    """The turn to make among the candidates (turns from the current orientation), each also the
+    full turn the other way round, and each plus half a turn on the mirrored reading (a parallel
+    gripper grasps an object turned by ``t`` as one turned by ``t - 180 deg``, which the mirrored
+    frame shows as demonstrated): the smallest the wrist (joint 7 at ``wrist``, turning with the
+    end effector) has room for, a mirrored one only if it saves more than ``mirror_penalty``.
+    ``turned``: how far the end effector has turned since the servo began (the plan's origin)."""
+    options = []
+    for candidate in candidates:
+        for extra, mirrored in ((0.0, False), (math.pi, True)):
+            base = wrap_angle(candidate + extra)
+            for turn in (base, base - 2 * math.pi, base + 2 * math.pi):
+                if abs(wrist + turn) <= WRIST_LIMIT - margin:
+                    options.append((abs(turn) + (mirror_penalty if mirrored else 0.0), turn, mirrored))
+    if not options:
+        return None
+    _, turn, mirrored = min(options)
+    return TurnPlan(turned + turn, mirrored)
 
 
 class GraspModel(NamedTuple):
@@ -261,12 +389,20 @@ class SmartGraspController(Controller):
 
     def servo(self, context: StepContext, model: GraspModel) -> dict:
         """Servo over the object; a summary dict with ``status`` converged / lost / timeout /
-        cancelled, the iterations and the final errors."""
+        cancelled, the iterations and the final errors.
+
+        Rotation: once the object is found, :func:`turn_candidates` says how far it lies turned
+        (all the way round, not only the network's +-45 deg) and :func:`plan_turn` picks the turn
+        the wrist has room for; the servo turns toward it, then, within ``FINE_TURN_RAD`` of it,
+        by the network's reading (of the mirrored frame if the plan says so) until aligned. The
+        plan is made again once when the object first comes near the image centre, where the
+        view of it is best."""
         c, robot = self.config, context.robot
         start = robot.get_state().time
-        mirrored: bool | None = None
-        iterations, switched, flips, last_sign = 0, False, 0, 0.0
-        forced = 0.0  # turning the long way round: the direction, while the reading is saturated
+        origin = robot.get_state().ee_pose.orientation
+        plan: TurnPlan | None = None
+        planned_near_centre = False
+        iterations = 0
         near: tuple[float, float] | None = None  # where the object was seen last
         error_px = phi = float("nan")
         while True:
@@ -276,83 +412,52 @@ class SmartGraspController(Controller):
             state = robot.get_state()
             rgb = frame.rgb
             height, width = rgb.shape[:2]
-            if mirrored is None or (not switched and error_px > c.choose_within_px):
-                # chosen again until the object is near the centre, where the reading is best
-                mirrored = self._choose_reading(model.model, rgb, state.joint_positions[WRIST_JOINT], near)
-            reading, q_map, angle_map = read_frame(model.model, rgb, mirrored, near)
-            wrist = state.joint_positions[WRIST_JOINT]
+            reading, q_map, angle_map = read_frame(model.model, rgb, False, near)
+            turned = turned_about_approach(origin, state.ee_pose.orientation)
+            if reading.q >= c.min_quality and (plan is None or (
+                    not planned_near_centre and error_px <= c.choose_within_px)):
+                planned_near_centre = error_px <= c.choose_within_px
+                candidates = turn_candidates(model.model, rgb, reading.x, reading.y, c.min_quality)
+                plan = plan_turn(candidates, state.joint_positions[WRIST_JOINT], turned, c.wrist_margin) or plan
             # Turning the end effector by +a about its approach axis turns the image content
-            # counter-clockwise by a (and joint 7 by +a): an object seen turned by phi needs -phi.
-            turn = -reading.phi
-            saturated = abs(reading.phi) > PHI_LIMIT - 0.05
-            if saturated:
-                sign = math.copysign(1.0, reading.phi)
-                flips += last_sign != 0 and sign != last_sign
-                last_sign = sign
-                if flips >= 2 and not switched and not forced:
-                    # saturated one way, then the other: the object is seen half a turn from the
-                    # demonstration, where the reading is ambiguous; the other reading is not
-                    mirrored, switched = not mirrored, True
-                    reading, q_map, angle_map = read_frame(model.model, rgb, mirrored, near)
-                    turn = -reading.phi
-                    saturated = abs(reading.phi) > PHI_LIMIT - 0.05
-            if (not switched and abs(reading.phi) > c.angle_tolerance_rad
-                    and abs(wrist + math.copysign(c.wrist_margin, turn)) > WRIST_LIMIT):
-                # The wrist can't turn further this way: go the other way round, on the mirrored
-                # reading (an object without symmetry), or on the same one (a model trained for
-                # a symmetric object reads the same either way) until it no longer saturates.
-                switched = True
-                other, other_q, other_angle = read_frame(model.model, rgb, not mirrored, near)
-                if abs(other.phi - reading.phi) > 0.2 and other.q >= c.min_quality:
-                    mirrored, reading, q_map, angle_map = not mirrored, other, other_q, other_angle
-                    turn = -reading.phi
-                else:
-                    forced = -turn
-            if forced:
-                if saturated and math.copysign(1.0, -reading.phi) != forced:
-                    turn = forced * PHI_LIMIT
-                else:
-                    forced = 0.0
+            # counter-clockwise by a: an object the network sees turned by phi needs -phi.
+            if plan is None:  # no steady estimate yet: the network's reading at the object
+                fine, turn = True, -reading.phi
+            else:
+                remaining = plan.turn - turned
+                fine = abs(remaining) <= FINE_TURN_RAD
+                turn = remaining
+                if fine and reading.q >= c.min_quality:
+                    # a mirrored plan leaves the object half a turn from the demonstration
+                    offset = math.pi if plan.mirrored else 0.0
+                    measured = fine_turn(model.model, rgb, reading.x, reading.y, remaining + offset, c.min_quality)
+                    turn = remaining if measured is None else wrap_angle(measured - offset)
             iterations += 1
             near = (reading.x, reading.y)
             ex, ey = reading.x - (width - 1) / 2, reading.y - (height - 1) / 2
-            error_px, phi = math.hypot(ex, ey), reading.phi
-            converged = error_px <= c.position_tolerance_px and abs(phi) <= c.angle_tolerance_rad
+            error_px, phi = math.hypot(ex, ey), -turn
+            converged = fine and error_px <= c.position_tolerance_px and abs(turn) <= c.angle_tolerance_rad
             speed = 0.0 if converged else c.max_linear_speed * bezier_speed(error_px / c.saturation_px, c.bezier)
             omega = 0.0 if converged else math.copysign(
-                c.max_angular_speed * bezier_speed(abs(phi) / PHI_LIMIT, c.bezier), turn)
+                c.max_angular_speed * bezier_speed(abs(turn) / PHI_LIMIT, c.bezier), turn)
             # image right = EE +y, image down = EE -x
             vx, vy = (-ey / error_px * speed, ex / error_px * speed) if error_px > 1e-9 else (0.0, 0.0)
-            self._publish(context, frame.rgb, q_map, angle_map, reading, mirrored, iterations,
-                          (vx, vy, omega), state.time - start)
+            self._publish(context, frame.rgb, q_map, angle_map, reading, plan is not None and plan.mirrored,
+                          iterations, (vx, vy, omega), state.time - start)
             if reading.q < c.min_quality:
                 return {"status": "lost", "iterations": iterations, "q": reading.q,
                         "error": f"the object is not in view (best Q {reading.q:.2f} < {c.min_quality})"}
             if converged:
                 robot.wait_until_idle(timeout=5.0)  # the last command runs out and the arm settles
                 return {"status": "converged", "iterations": iterations, "error_px": error_px, "phi": phi,
-                        "mirrored": mirrored, "search_s": state.time - start, "q": reading.q}
+                        "mirrored": plan is not None and plan.mirrored, "search_s": state.time - start,
+                        "q": reading.q}
             if state.time - start > c.timeout_s:
                 return {"status": "timeout", "iterations": iterations, "error_px": error_px, "phi": phi,
                         "error": f"the servo did not settle in {c.timeout_s:g} s (still {error_px:.0f} px, "
                                  f"{math.degrees(phi):.0f} deg off)"}
             robot.set_ee_velocity((vx, vy, 0.0), omega, frame="tool", duration=1.5 * c.period_s)
             robot.wait(c.period_s)
-
-    def _choose_reading(self, model: GraspNet, rgb: np.ndarray, wrist: float,
-                        near: tuple[float, float] | None = None) -> bool:
-        """Whether to servo on the mirrored frame: when it needs the smaller turn (its angle is
-        not saturated and the plain one is), or, both saturated, when the plain turn's direction
-        has less room left at the wrist."""
-        plain, _, _ = read_frame(model, rgb, False, near)
-        mirror, _, _ = read_frame(model, rgb, True, (plain.x, plain.y))  # the same object
-        saturated = PHI_LIMIT - 0.1
-        if abs(plain.phi) <= saturated or mirror.q < self.config.min_quality:
-            return False
-        if abs(mirror.phi) <= saturated:
-            return True
-        room = lambda turn: WRIST_LIMIT - wrist if turn > 0 else wrist + WRIST_LIMIT  # noqa: E731
-        return room(-mirror.phi) > room(-plain.phi)
 
     def _publish(self, context: StepContext, rgb, q_map, angle_map, reading: Reading, mirrored: bool,
                  iteration: int, velocity, elapsed: float) -> None:

@@ -17,9 +17,15 @@ from server.controllers.smart_grasp import (
     GraspModel,
     ServoConfig,
     SmartGraspController,
+    WRIST_LIMIT,
+    _plateau_centre,
     bezier_speed,
+    plan_turn,
     read_frame,
     relative_target,
+    turn_candidates,
+    turned_about_approach,
+    wrap_angle,
 )
 from sim_backend.robot import Pose
 from workers.graspnet import GraspNet, prepare_for_inference
@@ -39,6 +45,7 @@ def cell(tmp_path_factory):
     try:
         cell.robot.add_object(OBJECT, name=OBJECT, position=(0.5, 0.0), yaw=0.0)
         cell.robot.wait(0.5)
+        cell.demonstrated_yaw = cell.robot.get_object(OBJECT).yaw
         demonstration_id, pick_id, hover = cell.demonstrate(OBJECT)
         training = cell.train(pick_id, {"iterations": 500, "checkpoint_every": 100})
         assert training["status"] == "succeeded", training
@@ -51,8 +58,7 @@ def cell(tmp_path_factory):
 
 
 def placement(cell, dx, dy, turn_deg) -> Placement:
-    base = cell.robot.get_object(OBJECT)
-    return Placement(0.5 + dx, 0.0 + dy, base.yaw + math.radians(turn_deg))
+    return Placement(0.5 + dx, 0.0 + dy, cell.demonstrated_yaw + math.radians(turn_deg))
 
 
 @pytest.mark.parametrize("move", MOVES, ids=[f"{dx:+.2f},{dy:+.2f},{t:+.0f}deg" for dx, dy, t in MOVES])
@@ -209,3 +215,55 @@ def test_an_e_stop_mid_servo_ends_the_replay_and_the_servo_with_it(cell):
         assert after.gripper_width > 0.07
     finally:
         cell.service.clear_estop()
+
+
+@pytest.mark.parametrize("turn_deg", [30.0, 100.0, -150.0, 170.0])
+def test_the_turn_search_reads_how_far_the_object_lies_turned_all_the_way_round(cell, turn_deg):
+    # the network alone reads +-45 deg at most; turning its window in software reads any turn
+    _, pick_id, hover = cell.demo
+    robot = cell.robot
+    robot.open_gripper()
+    robot.home()
+    robot.set_object_pose(OBJECT, (0.52, 0.03), yaw=cell.demonstrated_yaw + math.radians(turn_deg))
+    robot.wait(0.3)
+    assert robot.move_to_pose(hover).completed
+    rgb = robot.capture_frame(include_depth=False).rgb
+    model = cell.replays.engine.registry.get("smart_grasp").models(pick_id).model
+    reading, _, _ = read_frame(model, rgb)
+    candidates = turn_candidates(model, rgb, reading.x, reading.y)
+    # the duck has no symmetry: one candidate, the end effector's turn about its (downward)
+    # approach axis that follows the object's turn about the vertical
+    assert len(candidates) == 1
+    assert abs(wrap_angle(candidates[0] + math.radians(turn_deg))) < 0.2
+
+
+def test_the_plan_turns_the_short_way_round_where_the_wrist_has_room():
+    plan = plan_turn([1.0], wrist=0.0, turned=0.3, margin=0.15)
+    assert plan.turn == pytest.approx(1.3) and not plan.mirrored  # relative to the servo's start
+    # the long way round when the short one runs into the wrist's limit
+    plan = plan_turn([-2.5], wrist=-1.2, turned=0.0, margin=0.15)
+    assert plan.turn == pytest.approx(-2.5 + math.pi) and plan.mirrored  # half a turn less, mirrored
+    plan = plan_turn([-2.5], wrist=-1.2, turned=0.0, margin=0.15, mirror_penalty=10.0)
+    assert plan.turn == pytest.approx(-2.5 + 2 * math.pi) and not plan.mirrored
+    assert abs(-1.2 + plan.turn) <= WRIST_LIMIT
+    # nothing the wrist can do
+    assert plan_turn([], wrist=0.0, turned=0.0, margin=0.15) is None
+
+
+def test_the_turn_about_the_approach_axis_is_measured_in_the_end_effector_frame():
+    down = np.array([1.0, 0.0, 0.0, 0.0])  # gripper pointing down
+    for angle in (0.4, -1.2, 3.0):
+        about_z = np.array([0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)])
+        x, y, z, w = down
+        bx, by, bz, bw = about_z  # down * about_z: a turn about the end effector's own z axis
+        turned = (w * bx + x * bw + y * bz - z * by, w * by - x * bz + y * bw + z * bx,
+                  w * bz + x * by - y * bx + z * bw, w * bw - x * bx - y * by - z * bz)
+        assert turned_about_approach(down, turned) == pytest.approx(angle, abs=1e-9)
+
+
+def test_a_saturated_plateau_is_located_at_its_centre():
+    q = np.zeros((9, 9))
+    q[3:6, 4:7] = 1.0  # saturated over 3 x 3 cells centred on (4, 5)
+    q[4, 3] = 0.7      # and leaning a little to the left
+    row, col = _plateau_centre(q, 3, 6)  # the arg-max may land on any plateau cell
+    assert row == pytest.approx(4.0) and 4.8 < col < 5.0
