@@ -16,13 +16,16 @@ effector axes of the wrist camera's mount (:class:`sim_backend.camera.WristCamer
 right = EE +y, image down = EE -x, and turning the end effector by ``+a`` about its approach axis
 turns the image content counter-clockwise on screen by ``a``.
 
-Rotation within the wrist's limits. Objects may lie turned by up to +-160 deg, and the last joint
-turns +-166 deg in all, so from a demonstration with the wrist far from the middle of its range
-the robot cannot always turn the short way round. As section 6 suggests, the controller can then
-servo on the *mirrored* image (turned by 180 deg about the image centre): a parallel gripper
-grasps an object turned by ``t`` the same as one turned by ``t - 180 deg`` (right for grasps at the
-object's centre). The mirrored reading is used from the start when it needs the smaller turn, or
-from the moment the wrist nears its limit.
+Rotation within the wrist's limits. Objects may lie turned by up to +-160 deg, but the network
+reads angles only within +-45 deg (its labels are clamped there), and the last joint turns +-166
+deg in all, so from a demonstration with the wrist far from the middle of its range the robot
+cannot always turn the short way round. The controller therefore first measures how far the
+object lies turned, all the way round, by turning the object's window in software and reading it
+again (:func:`turn_candidates`), and plans the turn the wrist has room for (:func:`plan_turn`):
+the short way, the long way, or, as section 6 suggests, half a turn less with the object then seen
+*mirrored* (turned by 180 deg): a parallel gripper grasps an object turned by ``t`` the same as
+one turned by ``t - 180 deg`` (right for grasps at the object's centre). Near the planned turn it
+aligns on the mean of nine such readings, steadier than one.
 
 The controller uses the latest model of the step (a checkpoint of a run still training will do:
 section 3.5). A pick step without a model falls back to another controller (Cartesian by
@@ -97,7 +100,7 @@ class Reading(NamedTuple):
     """Where the network sees the object in a frame."""
 
     x: float
-    """Image position of the best window's centre, px (sub-cell), in the unmirrored frame."""
+    """Image position of the best window's centre, px (sub-cell)."""
     y: float
     q: float
     phi: float
@@ -127,15 +130,12 @@ def _plateau_centre(q_map: np.ndarray, row: int, col: int, radius: int = 2) -> t
     return centre
 
 
-def read_frame(model: GraspNet, rgb: np.ndarray, mirrored: bool = False,
-               near: tuple[float, float] | None = None, radius_px: float = TRACK_RADIUS_PX,
-               ) -> tuple[Reading, np.ndarray, np.ndarray]:
-    """Run the network on a frame (turned by 180 deg first if ``mirrored``); returns the reading
-    in the coordinates of the frame as given, and the (q, angle) maps of the frame used. With
-    ``near`` (x, y in the frame as given), the best window within ``radius_px`` of it: the object
-    being servoed on, not another one elsewhere in view."""
-    image = rgb[::-1, ::-1] if mirrored else rgb
-    x = frame_to_tensor(np.ascontiguousarray(image))
+def read_frame(model: GraspNet, rgb: np.ndarray, near: tuple[float, float] | None = None,
+               radius_px: float = TRACK_RADIUS_PX) -> tuple[Reading, np.ndarray, np.ndarray]:
+    """Run the network on a frame; returns the reading and the (q, angle) maps. With ``near``
+    (x, y), the best window within ``radius_px`` of it: the object being servoed on, not another
+    one elsewhere in view."""
+    x = frame_to_tensor(rgb)
     if model.features[0].weight.is_contiguous(memory_format=torch.channels_last):
         x = x.contiguous(memory_format=torch.channels_last)
     with torch.inference_mode():
@@ -144,18 +144,13 @@ def read_frame(model: GraspNet, rgb: np.ndarray, mirrored: bool = False,
     angle_map = decode_angle(out[1], out[2]).numpy()
     search = q_map
     if near is not None:
-        height, width = rgb.shape[:2]
-        nx, ny = (width - 1 - near[0], height - 1 - near[1]) if mirrored else near
         rows, cols = np.mgrid[:q_map.shape[0], :q_map.shape[1]]
         cx, cy = cell_to_pixel(rows, cols)
-        inside = np.maximum(np.abs(cx - nx), np.abs(cy - ny)) <= radius_px
+        inside = np.maximum(np.abs(cx - near[0]), np.abs(cy - near[1])) <= radius_px
         if inside.any():
             search = np.where(inside, q_map, -np.inf)
     row, col = np.unravel_index(int(np.argmax(search)), q_map.shape)
     px, py = cell_to_pixel(*_plateau_centre(q_map, row, col))
-    if mirrored:
-        height, width = rgb.shape[:2]
-        px, py = width - 1 - px, height - 1 - py
     return Reading(px, py, float(q_map[row, col]), float(angle_map[row, col]), int(row), int(col)), q_map, angle_map
 
 
@@ -213,6 +208,32 @@ def turn_candidates(model: GraspNet, rgb: np.ndarray, x: float, y: float, min_qu
     betas = torch.arange(steps, dtype=torch.float32) * (2 * math.pi / steps) - math.pi
     clusters = cluster_turns(turn_estimates(model, rgb, x, y, betas, min_quality))
     return [_circular_mean(c) for c in clusters if len(c) >= 3]
+
+
+def find_object(model: GraspNet, rgb: np.ndarray, q_map: np.ndarray, min_quality: float = 0.3,
+                max_peaks: int = 4) -> tuple[float, float, list[float]] | None:
+    """Where the demonstrated object is in a frame that may show others like it: of the heat
+    map's peaks (cells at least as high as their eight neighbours, Q >= ``min_quality``, highest
+    first), the one whose window, turned all the way round, reads a consistent turn
+    (:func:`turn_candidates`; a look-alike's readings scatter), else the highest. Returns its
+    position (x, y) and turn candidates, or ``None`` if nothing in view scores ``min_quality``."""
+    padded = np.pad(q_map, 1, constant_values=-np.inf)
+    neighbours = np.stack([padded[1 + dr:padded.shape[0] - 1 + dr, 1 + dc:padded.shape[1] - 1 + dc]
+                           for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc])
+    peaks = np.argwhere((q_map >= neighbours.max(0)) & (q_map >= min_quality))
+    if not len(peaks):
+        return None
+    peaks = sorted(peaks.tolist(), key=lambda rc: -q_map[rc[0], rc[1]])[:max_peaks]
+    found = []
+    for row, col in peaks:
+        x, y = cell_to_pixel(*_plateau_centre(q_map, row, col))
+        candidates = turn_candidates(model, rgb, x, y, min_quality)
+        found.append((bool(candidates), x, y, candidates))
+        if candidates and q_map[row, col] >= q_map[peaks[0][0], peaks[0][1]] - 1e-3:
+            break  # the highest peak reads consistently: no need to look further
+    consistent = [f for f in found if f[0]]
+    _, x, y, candidates = (consistent or found)[0]
+    return x, y, candidates
 
 
 def fine_turn(model: GraspNet, rgb: np.ndarray, x: float, y: float, expected: float,
@@ -394,7 +415,7 @@ class SmartGraspController(Controller):
         Rotation: once the object is found, :func:`turn_candidates` says how far it lies turned
         (all the way round, not only the network's +-45 deg) and :func:`plan_turn` picks the turn
         the wrist has room for; the servo turns toward it, then, within ``FINE_TURN_RAD`` of it,
-        by the network's reading (of the mirrored frame if the plan says so) until aligned. The
+        on the mean of nine readings of the window turned around it (:func:`fine_turn`). The
         plan is made again once when the object first comes near the image centre, where the
         view of it is best."""
         c, robot = self.config, context.robot
@@ -412,17 +433,25 @@ class SmartGraspController(Controller):
             state = robot.get_state()
             rgb = frame.rgb
             height, width = rgb.shape[:2]
-            reading, q_map, angle_map = read_frame(model.model, rgb, False, near)
+            reading, q_map, angle_map = read_frame(model.model, rgb, near)
             turned = turned_about_approach(origin, state.ee_pose.orientation)
-            if reading.q >= c.min_quality and (plan is None or (
+            wrist = state.joint_positions[WRIST_JOINT]
+            if near is None and reading.q >= c.min_quality:
+                # the first sight: of several look-alikes, the one that reads as the object
+                x, y, candidates = find_object(model.model, rgb, q_map, c.min_quality)
+                reading, q_map, angle_map = read_frame(model.model, rgb, (x, y))
+                plan = plan_turn(candidates, wrist, turned, c.wrist_margin)
+            elif reading.q >= c.min_quality and (plan is None or (
                     not planned_near_centre and error_px <= c.choose_within_px)):
                 planned_near_centre = error_px <= c.choose_within_px
                 candidates = turn_candidates(model.model, rgb, reading.x, reading.y, c.min_quality)
-                plan = plan_turn(candidates, state.joint_positions[WRIST_JOINT], turned, c.wrist_margin) or plan
+                plan = plan_turn(candidates, wrist, turned, c.wrist_margin) or plan
             # Turning the end effector by +a about its approach axis turns the image content
             # counter-clockwise by a: an object the network sees turned by phi needs -phi.
-            if plan is None:  # no steady estimate yet: the network's reading at the object
-                fine, turn = True, -reading.phi
+            if plan is None:
+                # no steady estimate yet: the network's reading at the object, unless saturated
+                # (it may be half a turn off, and turning on it may run the wrist to its limit)
+                fine, turn = True, (-reading.phi if abs(reading.phi) < PHI_LIMIT - 0.1 else 0.0)
             else:
                 remaining = plan.turn - turned
                 fine = abs(remaining) <= FINE_TURN_RAD
@@ -443,7 +472,7 @@ class SmartGraspController(Controller):
             # image right = EE +y, image down = EE -x
             vx, vy = (-ey / error_px * speed, ex / error_px * speed) if error_px > 1e-9 else (0.0, 0.0)
             self._publish(context, frame.rgb, q_map, angle_map, reading, plan is not None and plan.mirrored,
-                          iterations, (vx, vy, omega), state.time - start)
+                          turn, iterations, (vx, vy, omega), state.time - start)
             if reading.q < c.min_quality:
                 return {"status": "lost", "iterations": iterations, "q": reading.q,
                         "error": f"the object is not in view (best Q {reading.q:.2f} < {c.min_quality})"}
@@ -460,12 +489,12 @@ class SmartGraspController(Controller):
             robot.wait(c.period_s)
 
     def _publish(self, context: StepContext, rgb, q_map, angle_map, reading: Reading, mirrored: bool,
-                 iteration: int, velocity, elapsed: float) -> None:
+                 turn: float, iteration: int, velocity, elapsed: float) -> None:
+        """``turn``: the turn about the approach axis still to make (rad); ``mirrored``: whether
+        the plan ends with the object half a turn from the demonstration."""
         details = {"iteration": iteration, "q": round(reading.q, 4), "x": round(reading.x, 1),
-                   "y": round(reading.y, 1), "phi": round(reading.phi, 4), "mirrored": mirrored,
+                   "y": round(reading.y, 1), "phi": round(reading.phi, 4), "turn": round(turn, 4),
+                   "mirrored": mirrored,
                    "velocity": [round(v, 4) for v in velocity], "elapsed_s": round(elapsed, 3)}
-        if mirrored:  # the maps of the turned frame, turned back onto the frame as taken
-            q_map, angle_map = q_map[::-1, ::-1].copy(), angle_map[::-1, ::-1].copy()
-            reading = reading._replace(row=q_map.shape[0] - 1 - reading.row, col=q_map.shape[1] - 1 - reading.col)
         self.live = LiveView(rgb, q_map, angle_map, reading, mirrored, context.step.step_id, time.time(), details)
         context.emit({"type": "smart_grasp", **details})

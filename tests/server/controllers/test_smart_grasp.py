@@ -20,6 +20,7 @@ from server.controllers.smart_grasp import (
     WRIST_LIMIT,
     _plateau_centre,
     bezier_speed,
+    find_object,
     plan_turn,
     read_frame,
     relative_target,
@@ -164,18 +165,6 @@ def test_the_relative_motion_is_the_demonstrated_one_in_the_end_effector_frame()
     assert np.allclose(np.abs(moved.orientation), np.abs(turned.orientation), atol=1e-9)
 
 
-def test_a_mirrored_reading_is_given_in_the_frame_as_taken():
-    model = prepare_for_inference(GraspNet())
-    rng = np.random.default_rng(0)
-    frame = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
-    plain, q_plain, _ = read_frame(model, frame)
-    turned, q_turned, _ = read_frame(model, np.ascontiguousarray(frame[::-1, ::-1]), mirrored=True)
-    # reading a frame turned by 180 deg mirrored is reading the original plainly (the same maps),
-    # with the position given in the turned frame
-    assert np.allclose(q_plain, q_turned, atol=1e-5) and plain.phi == pytest.approx(turned.phi, abs=1e-6)
-    assert (turned.x, turned.y) == pytest.approx((639 - plain.x, 479 - plain.y), abs=1e-3)
-
-
 def test_a_servo_that_loses_the_object_fails(cell):
     pick_id, hover = _at_hover_with_the_object_moved(cell)
     steps = _steps(cell, pick_id, hover)
@@ -267,3 +256,24 @@ def test_a_saturated_plateau_is_located_at_its_centre():
     q[4, 3] = 0.7      # and leaning a little to the left
     row, col = _plateau_centre(q, 3, 6)  # the arg-max may land on any plateau cell
     assert row == pytest.approx(4.0) and 4.8 < col < 5.0
+
+
+def test_of_two_look_alikes_in_view_the_servo_picks_the_one_that_reads_as_the_object(cell):
+    # a heat map high at two places: the higher a patch of bare table, whose turned windows all
+    # read the same (no consistent turn), the other the duck
+    _, pick_id, hover = cell.demo
+    robot = cell.robot
+    robot.open_gripper()
+    robot.home()
+    robot.set_object_pose(OBJECT, (0.52, 0.03), yaw=cell.demonstrated_yaw + 1.0)
+    robot.wait(0.3)
+    assert robot.move_to_pose(hover).completed
+    rgb = robot.capture_frame(include_depth=False).rgb
+    model = cell.replays.engine.registry.get("smart_grasp").models(pick_id).model
+    duck, q_map, _ = read_frame(model, rgb)
+    bare = (0, 0) if duck.row > 11 else (22, 0)
+    looks_alike = q_map.copy()
+    looks_alike[bare], looks_alike[duck.row, duck.col] = 1.0, 0.99
+    x, y, candidates = find_object(model, rgb, looks_alike)
+    assert math.hypot(x - duck.x, y - duck.y) < 16 and candidates
+    assert find_object(model, rgb, np.zeros_like(q_map)) is None
