@@ -8,6 +8,7 @@ Usage::
     cobot worker --workers 2          # train on the configured queue (COBOT_REDIS_URL or the data dir)
     cobot db upgrade                  # migrate COBOT_DATABASE_URL to the latest schema
     cobot db current                  # which schema revision the database is at
+    cobot db backup cobot-backup.db   # a consistent copy, taken while servers and workers run
     cobot bench sim --help            # simulator benchmarks (options belong to the benchmark)
     cobot bench api                   # dataset store API latency
 """
@@ -87,10 +88,11 @@ def worker(args: argparse.Namespace) -> int:
     configure_logging(args.log_level)
     upgrade(settings.database_url)
     queue = TrainingQueue.from_settings(settings)
+    workers = args.workers or settings.training_workers
     log.info("training worker on the %s queue %r with %d worker(s)",
-             "Redis" if settings.redis_url else "SQLite", settings.queue_name, args.workers)
+             "Redis" if settings.redis_url else "SQLite", settings.queue_name, workers)
     try:
-        TrainingConsumer(queue, workers=args.workers).run()
+        TrainingConsumer(queue, workers=workers).run()
     finally:
         queue.close()
     return 0
@@ -102,6 +104,8 @@ def database_command(args: argparse.Namespace) -> int:
     from server.db.migrate import current_revision, head_revision, upgrade
 
     url = Settings().database_url
+    if args.db_command == "backup":
+        return backup_command(url, args.path, args.force)
     if args.db_command == "upgrade":
         upgrade(url)
     engine = make_engine(url)
@@ -115,6 +119,26 @@ def database_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def backup_command(url: str, path: str, force: bool) -> int:
+    from pathlib import Path
+
+    from server.db.backup import BackupError, backup_database
+
+    try:
+        result = backup_database(url, Path(path), force=force)
+    except BackupError as exc:
+        print(f"cobot db backup: {exc}", file=sys.stderr)
+        return 1
+    kind = "SQLite database" if result.backend == "sqlite" else "pg_dump archive (custom format)"
+    print(f"wrote {result.path}: {kind}, {result.size / 1024 / 1024:.1f} MiB ({result.size} bytes), "
+          f"schema revision {result.revision or 'none'}")
+    for table, rows in result.row_counts.items():
+        print(f"  {table}: {rows} rows")
+    if result.backend == "postgresql":
+        print(f"restore it into an empty database with: pg_restore --no-owner --dbname=<URL> {result.path}")
+    return 0
+
+
 BENCHMARKS = {
     "sim": "simulator: camera render time, physics rate, real time while streaming",
     "api": "dataset store API: record a step, list demonstrations, fetch a thumbnail",
@@ -123,6 +147,7 @@ BENCHMARKS = {
     "inference": "GraspNet full-frame (480x640) inference time per camera frame",
     "camera": "camera stream frame rate and robot-state latency, idle and while a model trains",
     "grasp": "the paper's Table 1 in simulation: Smart grasp vs Cartesian replay, and in clutter",
+    "ui": "operator page in Chromium: record key to thumbnail on screen, camera fps it displays",
 }
 
 
@@ -148,14 +173,22 @@ def build_parser() -> argparse.ArgumentParser:
     worker_parser = commands.add_parser("worker", help="train step models from the task queue",
                                         description="Run a training consumer on the configured queue "
                                         "(COBOT_REDIS_URL, else the SQLite queue in COBOT_DATA_DIR).")
-    worker_parser.add_argument("--workers", type=int, default=1,
-                               help="training runs at once (each in a process of its own; default 1)")
+    worker_parser.add_argument("--workers", type=int,
+                               help="training runs at once, each in a process of its own "
+                               "(default: COBOT_TRAINING_WORKERS or 1)")
     worker_parser.add_argument("--log-level", choices=LOG_LEVELS, default="info")
 
-    db_parser = commands.add_parser("db", help="database schema: upgrade, current revision")
+    db_parser = commands.add_parser("db", help="database schema: upgrade, current revision; backups")
     db_commands = db_parser.add_subparsers(dest="db_command", required=True, metavar="ACTION")
     db_commands.add_parser("upgrade", help="migrate the database (COBOT_DATABASE_URL) to the latest schema")
     db_commands.add_parser("current", help="print the database's schema revision and the latest one")
+    backup_parser = db_commands.add_parser(
+        "backup", help="write a consistent copy of the database (COBOT_DATABASE_URL) to PATH",
+        description="Write a consistent copy of the database to PATH while servers and workers go on "
+        "using it: a SQLite database file (SQLite's online backup), or a pg_dump archive in custom "
+        "format for PostgreSQL (needs pg_dump on PATH; restore with pg_restore).")
+    backup_parser.add_argument("path", metavar="PATH", help="file to write")
+    backup_parser.add_argument("--force", action="store_true", help="overwrite PATH if it exists")
 
     bench_parser = commands.add_parser("bench", help="benchmarks")
     benches = bench_parser.add_subparsers(dest="bench", required=True, metavar="BENCH")
@@ -176,7 +209,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "serve":
         return serve(args)
     if args.command == "worker":
-        if args.workers < 1:
+        if args.workers is not None and args.workers < 1:
             parser.error("--workers must be at least 1")
         return worker(args)
     if args.command == "db":

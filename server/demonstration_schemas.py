@@ -7,13 +7,12 @@ rejected, each with a 422 that names the field.
 from __future__ import annotations
 
 import math
-from datetime import datetime, timezone
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field, FiniteFloat, StringConstraints, field_validator, model_validator
 
 from server.db.models import Demonstration, Example, Step
-from server.schemas import RequestModel, Vector3
+from server.schemas import RequestModel, UtcDatetime, Vector3
 from server.services.demonstrations import (
     CONTROLLER_NAMES,
     QUATERNION_TOLERANCE,
@@ -43,11 +42,6 @@ def thumbnail_url(frame_id: int | None) -> str | None:
     return f"{FRAMES_URL}/{frame_id}/thumbnail.jpg" if frame_id is not None else None
 
 
-def _utc(value: datetime) -> datetime:
-    # SQLite hands back naive datetimes; they were written in UTC.
-    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value
-
-
 def _check_controller(value: str | None) -> str | None:
     if value is not None and value not in CONTROLLER_NAMES:
         raise ValueError(f"unknown controller {value!r}: use one of {', '.join(CONTROLLER_NAMES)} "
@@ -58,7 +52,7 @@ def _check_controller(value: str | None) -> str | None:
 def _normalize_quaternion(value: list[float] | None) -> list[float] | None:
     if value is None:
         return None
-    norm = math.sqrt(sum(v * v for v in value))
+    norm = math.hypot(*value)
     if abs(norm - 1.0) > QUATERNION_TOLERANCE:
         raise ValueError(f"must be a unit quaternion (x, y, z, w): its norm is {norm:.4f}, "
                          f"not 1 within {QUATERNION_TOLERANCE}")
@@ -150,8 +144,8 @@ class StepOut(BaseModel):
     example_count: int = Field(description="extra hover examples (pick steps)")
     wants_example: bool = Field(False, description="a replay of this pick missed its object: record "
                                 "another example (POST .../examples), which retrains the model")
-    created_at: datetime
-    updated_at: datetime
+    created_at: UtcDatetime
+    updated_at: UtcDatetime
 
     @classmethod
     def from_step(cls, step: Step, example_count: int = 0) -> "StepOut":
@@ -161,8 +155,8 @@ class StepOut(BaseModel):
                    gripper_width=step.gripper_width, frame_id=step.frame_id,
                    frame_url=frame_url(step.frame_id), thumbnail_url=thumbnail_url(step.frame_id),
                    example_count=example_count, wants_example=bool(step.wants_example),
-                   created_at=_utc(step.created_at),
-                   updated_at=_utc(step.updated_at))
+                   created_at=step.created_at,
+                   updated_at=step.updated_at)
 
 
 class GripperAfterOut(BaseModel):
@@ -186,14 +180,14 @@ class DemonstrationSummaryOut(BaseModel):
     name: str
     description: str
     step_count: int
-    created_at: datetime
-    updated_at: datetime
+    created_at: UtcDatetime
+    updated_at: UtcDatetime
 
     @classmethod
     def from_demonstration(cls, demonstration: Demonstration, step_count: int) -> "DemonstrationSummaryOut":
         return cls(id=demonstration.id, name=demonstration.name, description=demonstration.description,
-                   step_count=step_count, created_at=_utc(demonstration.created_at),
-                   updated_at=_utc(demonstration.updated_at))
+                   step_count=step_count, created_at=demonstration.created_at,
+                   updated_at=demonstration.updated_at)
 
     @classmethod
     def from_summary(cls, summary: DemonstrationSummary) -> "DemonstrationSummaryOut":
@@ -226,7 +220,7 @@ class ExampleOut(BaseModel):
     frame_id: int
     frame_url: str
     thumbnail_url: str
-    created_at: datetime
+    created_at: UtcDatetime
 
     @classmethod
     def from_example(cls, example: Example) -> "ExampleOut":
@@ -234,7 +228,7 @@ class ExampleOut(BaseModel):
                    ee_orientation=list(example.ee_orientation),
                    joint_positions=list(example.joint_positions), frame_id=example.frame_id,
                    frame_url=frame_url(example.frame_id), thumbnail_url=thumbnail_url(example.frame_id),
-                   created_at=_utc(example.created_at))
+                   created_at=example.created_at)
 
 
 class AddedExampleOut(ExampleOut):

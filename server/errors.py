@@ -19,6 +19,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
+from server.api.openapi import extend_openapi
 from sim_backend.robot import MotionRefused, RobotBusy, RobotError, UnknownObject
 
 log = logging.getLogger(__name__)
@@ -72,7 +73,25 @@ def _json_safe_errors(errors: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ]
 
 
+def _document_validation_errors(schema: dict[str, Any]) -> None:
+    """The 422 body in the OpenAPI schema is this server's (a message, and for a request that
+    fails validation the errors one by one), not FastAPI's default (the errors as ``detail``)."""
+    schemas = schema.get("components", {}).get("schemas", {})
+    if "HTTPValidationError" in schemas:
+        schemas["HTTPValidationError"] = {
+            "title": "HTTPValidationError", "type": "object", "required": ["detail"],
+            "properties": {
+                "detail": {"type": "string", "title": "Detail",
+                           "description": "what is wrong; for invalid fields one per field, by name"},
+                "errors": {"type": "array", "title": "Errors",
+                           "items": {"$ref": "#/components/schemas/ValidationError"}},
+            },
+        }
+
+
 def install_exception_handlers(app: FastAPI) -> None:
+    extend_openapi(app, _document_validation_errors)
+
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
         errors = list(exc.errors())

@@ -7,6 +7,8 @@ from typing import Sequence
 
 import numpy as np
 
+from sim_backend.robot import scaled_to_unit_length
+
 Quaternion = tuple[float, float, float, float]
 
 
@@ -27,7 +29,7 @@ def quaternion_about_z(angle: float) -> Quaternion:
 
 
 def rotation_matrix(q: Sequence[float]) -> np.ndarray:
-    x, y, z, w = np.asarray(q, float) / np.linalg.norm(q)
+    (x, y, z, w), _ = scaled_to_unit_length(q)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],

@@ -24,6 +24,7 @@ from fastapi import FastAPI
 
 from server.api.routes import api_router
 from server.api.routes.ui import mount_frontend
+from server.api.security import install_security
 from server.core.config import Settings
 from server.db.database import Database
 from server.errors import install_exception_handlers
@@ -86,7 +87,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         warm_up = _warm_up_renderer(active) if owned else None
         state_task = asyncio.create_task(publish_robot_state(
             app.state.events,
-            lambda: RobotStateOut.from_state(service.state()).model_dump(mode="json"),
+            lambda: RobotStateOut.of(service).model_dump(mode="json"),
             settings.events_state_hz))
         training_task = asyncio.create_task(publish_training_progress(app.state.events, database))
         log.info("robot ready")
@@ -137,6 +138,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
                          f"use {', '.join(app.state.controllers.names())}")
     app.state.thumbnails = ThumbnailCache()
     install_exception_handlers(app)
+    install_security(app, settings)  # API token, CORS, body limits
     app.include_router(api_router)
     mount_frontend(app)  # after the API: /api/... always wins
     return app

@@ -1,10 +1,12 @@
-"""``cobot serve`` as a child process: for benchmarks and tests that need the real thing (HTTP
-over loopback, a process that can be killed).
+"""``cobot serve`` and ``cobot worker`` as child processes: for benchmarks and tests that need
+the real thing (HTTP over loopback, processes that can be killed).
 
 Usage::
 
     with ServerProcess(data_dir) as server:       # a free loopback port, waits until healthy
         httpx.get(f"{server.url}/api/health")
+    worker = WorkerProcess({"COBOT_REDIS_URL": ...}).start()
+    worker.kill()                                 # SIGKILL: its run goes stale, another resumes it
 """
 
 from __future__ import annotations
@@ -77,3 +79,36 @@ class ServerProcess:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+class WorkerProcess:
+    """A ``cobot worker`` with ``env`` over this process's environment. Its ``pid`` is part of the
+    ``worker_id`` of every run it trains."""
+
+    def __init__(self, env: dict[str, str] | None = None) -> None:
+        self.env = {**os.environ, **(env or {})}
+        self.process: subprocess.Popen | None = None
+
+    def start(self) -> "WorkerProcess":
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "server.cli", "worker", "--log-level", "warning"], env=self.env)
+        return self
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def kill(self) -> None:
+        """SIGKILL: its training process dies with it and its run's heartbeat goes stale."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(signal.SIGKILL)
+            self.process.wait(timeout=10)
+
+    def stop(self) -> None:
+        """SIGTERM: its runs in progress go back to the queue."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.kill()

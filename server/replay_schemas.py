@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from server.db.models import ReplayRun
+from server.schemas import UtcDatetime
 
 
 class StrictModel(BaseModel):
@@ -51,8 +51,8 @@ class ReplayRunOut(BaseModel):
     current_index: int | None
     results: list[StepResultOut]
     error: str | None
-    created_at: datetime
-    finished_at: datetime | None
+    created_at: UtcDatetime
+    finished_at: UtcDatetime | None
 
     @classmethod
     def from_row(cls, row: ReplayRun) -> "ReplayRunOut":

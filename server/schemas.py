@@ -6,22 +6,27 @@ field. Unknown fields are rejected too, so that a typo (``d_x``) never turns int
 
 from __future__ import annotations
 
-import math
+from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, field_validator, model_validator
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat, field_validator,
+                      model_validator)
 
+from server.db.models import as_utc
 from server.geometry import roll_pitch_yaw
 from sim_backend.kinematics import FINGER_MAX
-from sim_backend.robot import GripperResult, Pose, RobotState
+from sim_backend.robot import GripperResult, Pose, RobotState, scaled_to_unit_length
 from sim_backend.scene import ObjectInfo, ObjectSpec
 
 Vector3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
 Quaternion = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4,
-                                                 description="unit quaternion (x, y, z, w)")]
+                                                 description="quaternion (x, y, z, w), not zero; "
+                                                             "it is scaled to unit length")]
 Range = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2, description="[low, high]")]
 Speed = Annotated[FiniteFloat, Field(gt=0.0, le=1.0,
                                      description="in (0, 1]: 1 is the robot's full speed")]
+UtcDatetime = Annotated[datetime, AfterValidator(as_utc)]
+"""A timestamp of a response: always with its zone (UTC), as OpenAPI's date-time requires."""
 MAX_JOG_STEP = 0.1  # metres per axis
 MAX_JOG_YAW = 0.5  # radians
 MAX_GRIPPER_WIDTH = 2 * FINGER_MAX
@@ -31,10 +36,14 @@ class RequestModel(BaseModel):
     model_config = ConfigDict(allow_inf_nan=False, extra="forbid")
 
 
-def _check_quaternion(value: list[float] | None) -> list[float] | None:
-    if value is not None and math.sqrt(sum(v * v for v in value)) < 1e-6:
+def _unit_quaternion(value: list[float] | None) -> list[float] | None:
+    """The quaternion scaled to unit length (whatever the size of its components)."""
+    if value is None:
+        return None
+    unit, norm = scaled_to_unit_length(value)
+    if norm < 1e-6:
         raise ValueError("quaternion must not be zero")
-    return value
+    return list(unit)
 
 
 def _check_range(value: list[float] | None) -> list[float] | None:
@@ -89,7 +98,7 @@ class MovePoseRequest(SpeedMotionRequest):
     position: Vector3
     orientation: Quaternion | None = Field(None, description="default: keep the current one")
 
-    _unit = field_validator("orientation")(_check_quaternion)
+    _unit = field_validator("orientation")(_unit_quaternion)
 
 
 class HomeRequest(SpeedMotionRequest):
@@ -126,12 +135,19 @@ class RobotStateOut(BaseModel):
     holding_object: str | None
     moving: bool
     time: float = Field(description="robot clock (simulated time), seconds")
+    estop_engaged: bool = Field(False, description="the emergency stop is engaged: every motion "
+                                "is refused until POST /api/robot/estop/clear")
 
     @classmethod
-    def from_state(cls, state: RobotState) -> "RobotStateOut":
+    def from_state(cls, state: RobotState, estop_engaged: bool = False) -> "RobotStateOut":
         return cls(joint_positions=list(state.joint_positions), gripper_width=state.gripper_width,
                    ee_pose=PoseOut.from_pose(state.ee_pose), holding_object=state.holding_object,
-                   moving=state.moving, time=state.time)
+                   moving=state.moving, time=state.time, estop_engaged=estop_engaged)
+
+    @classmethod
+    def of(cls, service: Any) -> "RobotStateOut":
+        """The state of a :class:`server.services.robot.RobotService`'s robot now, with its e-stop."""
+        return cls.from_state(service.state(), service.estop_engaged)
 
 
 class MotionOut(BaseModel):
@@ -146,12 +162,11 @@ class MotionOut(BaseModel):
     state: RobotStateOut | None = Field(None, description="robot state when this answer was made")
 
     @classmethod
-    def from_record(cls, record: Any, state: RobotState | None = None) -> "MotionOut":
+    def from_record(cls, record: Any, state: RobotStateOut | None = None) -> "MotionOut":
         """``record`` is a :class:`server.services.robot.MotionRecord`."""
         result, error = record.result, record.error
         out = cls(motion_id=record.motion_id, kind=record.kind, status=record.status,
-                  error=str(error) if error is not None else None,
-                  state=RobotStateOut.from_state(state) if state is not None else None)
+                  error=str(error) if error is not None else None, state=state)
         if result is not None:
             out.duration = float(result.duration)
             out.details = _plain(result.details)
@@ -226,7 +241,7 @@ class ObjectPoseRequest(RequestModel):
     yaw: FiniteFloat | None = None
     orientation: Quaternion | None = None
 
-    _unit = field_validator("orientation")(_check_quaternion)
+    _unit = field_validator("orientation")(_unit_quaternion)
 
     @model_validator(mode="after")
     def _yaw_or_orientation(self) -> "ObjectPoseRequest":

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from server.db.models import TrainingRun
+from server.schemas import UtcDatetime
 from workers.training import TrainingConfig
 
 
@@ -30,11 +30,11 @@ class TrainingRunOut(BaseModel):
     checkpoint_iteration: int | None
     config: dict[str, Any]
     worker_id: str | None
-    heartbeat_at: datetime | None
+    heartbeat_at: UtcDatetime | None
     error: str | None
-    created_at: datetime
-    started_at: datetime | None
-    finished_at: datetime | None
+    created_at: UtcDatetime
+    started_at: UtcDatetime | None
+    finished_at: UtcDatetime | None
 
     @classmethod
     def from_row(cls, run: TrainingRun) -> "TrainingRunOut":

@@ -219,10 +219,21 @@ def validate_finite(values: Sequence[float], what: str, length: int | None = Non
     return out
 
 
+def scaled_to_unit_length(values: Sequence[float]) -> tuple[tuple[float, ...], float]:
+    """``values`` (finite) divided by their length, and the length (``inf`` beyond the largest
+    float); exact for huge and tiny components alike, where squaring them would overflow or
+    underflow. All zeros: zeros and 0."""
+    scale = max((abs(v) for v in values), default=0.0)
+    if scale == 0.0:
+        return tuple(0.0 for _ in values), 0.0
+    scaled = [v / scale for v in values]
+    length = math.hypot(*scaled)
+    return tuple(v / length for v in scaled), scale * length
+
+
 def normalize_quaternion(q: Sequence[float]) -> tuple[float, float, float, float]:
     """Unit quaternion from ``q`` (x, y, z, w); refuses a zero or non-finite quaternion."""
-    values = validate_finite(q, "orientation quaternion", 4)
-    norm = math.sqrt(sum(v * v for v in values))
+    unit, norm = scaled_to_unit_length(validate_finite(q, "orientation quaternion", 4))
     if norm < 1e-6:
         raise MotionRefused("orientation quaternion has zero length")
-    return tuple(v / norm for v in values)  # type: ignore[return-value]
+    return unit  # type: ignore[return-value]

@@ -17,7 +17,7 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
-from sim_backend.robot import MotionRefused, Pose, UnknownObject
+from sim_backend.robot import MotionRefused, Pose, UnknownObject, scaled_to_unit_length
 
 # The table's top surface is the plane z = TABLE_TOP in the robot base frame.
 TABLE_TOP = 0.001
@@ -267,9 +267,11 @@ class Scene:
             raise MotionRefused(f"position must be 2 or 3 finite numbers, got {list(position)}")
         if orientation is not None:
             quat = [float(v) for v in orientation]
-            if len(quat) != 4 or not all(math.isfinite(v) for v in quat) or np.linalg.norm(quat) < 1e-6:
+            finite = len(quat) == 4 and all(math.isfinite(v) for v in quat)
+            unit, norm = scaled_to_unit_length(quat) if finite else ((), 0.0)
+            if norm < 1e-6:
                 raise MotionRefused(f"orientation must be a non-zero quaternion (x, y, z, w): {quat}")
-            quat = list(np.array(quat) / np.linalg.norm(quat))
+            quat = list(unit)
         else:
             yaw = 0.0 if yaw is None else float(yaw)
             if not math.isfinite(yaw):

@@ -762,12 +762,21 @@ class SimPanda(Robot):
         (width,) = validate_finite([width], "gripper width")
         if not 0.0 <= width <= 2 * FINGER_MAX:
             raise MotionRefused(f"gripper width must be between 0 and {2 * FINGER_MAX} m, got {width}")
-        motion = _GripperMotion(width, self.config.gripper_force, self.config.gripper_speed)
-        return self._run(motion, self._stop_generation)  # type: ignore[return-value]
+        return self._run_gripper(width)
 
     def close_gripper(self) -> GripperResult:
-        motion = _GripperMotion(0.0, self.config.gripper_force, self.config.gripper_speed)
-        return self._run(motion, self._stop_generation)  # type: ignore[return-value]
+        return self._run_gripper(0.0)
+
+    def _run_gripper(self, width: float) -> GripperResult:
+        """A gripper motion to ``width``; one that stop() ended (before or while it ran) reports
+        the width the fingers were left at too."""
+        motion = _GripperMotion(width, self.config.gripper_force, self.config.gripper_speed)
+        result = self._run(motion, self._stop_generation)
+        if isinstance(result, GripperResult):
+            return result
+        state = self.get_state()
+        return GripperResult(result.status, result.duration, result.details, width=state.gripper_width,
+                             holding_object=state.holding_object)
 
     # -- camera ----------------------------------------------------------------------------
     def capture_frame(self, include_depth: bool = True, width: int | None = None,

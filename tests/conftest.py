@@ -12,6 +12,8 @@ import pytest
 # The PostgreSQL server of this machine and of CI; tests that need it skip where it is absent.
 POSTGRES_ADMIN_URL = os.environ.get("COBOT_TEST_POSTGRES_URL",
                                     "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+# The Redis of this machine and of CI; tests that need it skip where it is absent.
+REDIS_URL = os.environ.get("COBOT_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 
 
 @pytest.fixture(scope="session")
@@ -70,6 +72,51 @@ def sqlite_url(tmp_path) -> str:
 def database_url(request) -> str:
     """Each test using this runs once on SQLite and once on PostgreSQL."""
     return request.getfixturevalue("sqlite_url" if request.param == "sqlite" else "postgres_url")
+
+
+@pytest.fixture(scope="session")
+def redis_url() -> str:
+    import redis
+
+    try:
+        redis.Redis.from_url(REDIS_URL, socket_connect_timeout=1).ping()
+    except redis.RedisError as exc:
+        pytest.skip(f"Redis not reachable at {REDIS_URL}: {exc}")
+    return REDIS_URL
+
+
+@pytest.fixture
+def redis_queue_name(redis_url: str) -> Iterator[str]:
+    """A training queue name of this test's own on the Redis at ``redis_url``; its keys are
+    deleted afterwards."""
+    from huey import RedisHuey
+
+    name = f"cobot-test-{uuid.uuid4().hex[:8]}"
+    yield name
+    RedisHuey(name, url=redis_url).storage.flush_all()
+
+
+@pytest.fixture(scope="session")
+def wait_for_run():
+    """``wait(database, run_id, done, timeout=120) -> TrainingRun``: poll the run's row until
+    ``done(run)``; AssertionError saying where it stands if that takes longer."""
+    import time
+
+    from workers import runs
+
+    def wait(database, run_id: int, done, timeout: float = 120.0):
+        deadline = time.monotonic() + timeout
+        while True:
+            with database.session() as session:
+                run = runs.get_run(session, run_id)
+            if done(run):
+                return run
+            if time.monotonic() > deadline:
+                raise AssertionError(f"run {run_id} still {run.status} at iteration {run.iteration} "
+                                     f"after {timeout} s")
+            time.sleep(0.2)
+
+    return wait
 
 
 @pytest.fixture

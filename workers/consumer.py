@@ -18,7 +18,7 @@ from huey.consumer import Consumer
 
 from server.db.database import Database
 from workers.queue import TrainingQueue
-from workers.runs import requeue_stale_runs
+from workers.runs import requeue_lost_runs, requeue_stale_runs
 
 log = logging.getLogger(__name__)
 
@@ -49,11 +49,14 @@ class TrainingConsumer:
         self._reaper = threading.Thread(target=self._reap_periodically, name="training-reaper", daemon=True)
 
     def reap(self) -> list[int]:
-        """Re-queue (in the database and on the queue) the runs whose heartbeat is stale."""
+        """Re-queue (in the database and on the queue) the runs whose heartbeat is stale, and the
+        queued runs whose task a worker took but never started."""
+        pending = self.queue.pending_run_ids()  # before the rows: a task taken meanwhile counts as pending
         database = Database(self.queue.database_url)
         try:
             with database.session() as session:
                 ids = requeue_stale_runs(session, self.queue.stale_after_s)
+                ids += requeue_lost_runs(session, pending | set(ids), self.queue.stale_after_s)
         finally:
             database.dispose()
         for run_id in ids:

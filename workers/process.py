@@ -41,8 +41,17 @@ def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale
     it. If ``stopping`` is set meanwhile, end the child and give the run back to the queue:
     returns ``"released"`` then, else ``"exited <code>"``."""
     from server.db.database import Database
-    from workers.runs import release_run
+    from workers.runs import mark_taken, release_run
 
+    def with_session(call, *args):
+        database = Database(database_url)
+        try:
+            with database.session() as session:
+                return call(session, *args)
+        finally:
+            database.dispose()
+
+    with_session(mark_taken, run_id)  # until the child claims the run, this says it is not lost
     job = json.dumps({"database_url": database_url, "run_id": run_id, "worker_id": worker_id,
                       "stale_after_s": stale_after_s, "nice": nice})
     child = subprocess.Popen([sys.executable, "-m", "workers.process"], stdin=subprocess.PIPE)
@@ -57,12 +66,7 @@ def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale
                 if stopping is not None and stopping.is_set():
                     child.terminate()
                     child.wait(timeout=10)
-                    database = Database(database_url)
-                    try:
-                        with database.session() as session:
-                            released = release_run(session, run_id, worker_id)
-                    finally:
-                        database.dispose()
+                    released = with_session(release_run, run_id, worker_id)
                     log.info("training run %d given back to the queue (consumer stopping)", run_id)
                     return "released" if released else "stopped"
     finally:

@@ -60,5 +60,10 @@ class TrainingQueue:
     def enqueue(self, run_id: int) -> None:
         self.train_step(run_id)
 
+    def pending_run_ids(self) -> set[int]:
+        """The runs that tasks waiting on the queue stand for."""
+        return {int(task.args[0]) for task in self.huey.pending()
+                if task.name == self.train_step.name and task.args}
+
     def close(self) -> None:
         self.huey.storage.close()

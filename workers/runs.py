@@ -241,13 +241,42 @@ def requeue_stale_runs(session: Session, stale_after_s: float = STALE_AFTER_S) -
     return ids
 
 
+def requeue_lost_runs(session: Session, pending: set[int], stale_after_s: float = STALE_AFTER_S) -> list[int]:
+    """Queued runs that no task on the queue stands for (``pending``: the run ids of the tasks
+    waiting there): a worker took the task, then died before its training process claimed the
+    run. Runs queued, or taken (:func:`mark_taken`), less than ``stale_after_s`` ago are left
+    alone: their task may be on its way to the queue, or their training process starting. The
+    ids, for the caller to enqueue again (a duplicate task finds the run claimed and ends)."""
+    stale_before = utcnow() - timedelta(seconds=stale_after_s)
+    with session.begin():
+        ids = [run_id for run_id in session.scalars(select(TrainingRun.id).where(
+            TrainingRun.status == "queued",
+            func.coalesce(TrainingRun.heartbeat_at, TrainingRun.created_at) < stale_before))
+            if run_id not in pending]
+    if ids:
+        log.warning("re-queued training runs %s: their tasks were taken off the queue, but no "
+                    "worker claimed them", ids)
+    return ids
+
+
+def mark_taken(session: Session, run_id: int) -> None:
+    """A worker took the run's task off the queue: a heartbeat on the still queued row tells
+    :func:`requeue_lost_runs` that it is not lost while the training process starts."""
+    with session.begin():
+        session.execute(update(TrainingRun).where(TrainingRun.id == run_id, TrainingRun.status == "queued")
+                        .values(heartbeat_at=utcnow()))
+
+
 def release_run(session: Session, run_id: int, worker_id: str) -> bool:
-    """Give a run this worker owns back to the queue (a worker shutting down); True if it did."""
+    """Give a run back to the queue (a worker shutting down): the run this worker owns, or one
+    whose task it took but that it had not claimed yet. True if the caller must enqueue it again."""
     with session.begin():
         result = session.execute(update(TrainingRun).where(
             TrainingRun.id == run_id, TrainingRun.worker_id == worker_id,
             TrainingRun.status == "running").values(status="queued", worker_id=None))
-    return result.rowcount == 1
+        if result.rowcount == 1:
+            return True
+        return session.scalar(select(TrainingRun.status).where(TrainingRun.id == run_id)) == "queued"
 
 
 # -- executing ---------------------------------------------------------------------------------

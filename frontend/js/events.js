@@ -1,8 +1,13 @@
 // The events WebSocket (/api/events): JSON messages {type, time, data}. Reconnects by itself
 // with exponential backoff; onStatus(live, retryInSeconds) says whether what it shows is live.
+// A server with an API token closes a socket without it with code 4401: the page asks for the
+// token and reconnects at once.
+import { requestToken, token, withToken } from "./auth.js";
 
-export function connectEvents({ onMessage, onStatus, url }) {
-  const address = url ?? `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/events`;
+const UNAUTHORIZED = 4401;
+
+export function connectEvents({ onMessage, onStatus, path = "/api/events" }) {
+  const scheme = location.protocol === "https:" ? "wss" : "ws";
   let delay = 0.5;
   let socket = null;
   let timer = null;
@@ -10,7 +15,8 @@ export function connectEvents({ onMessage, onStatus, url }) {
 
   function open() {
     timer = null;
-    socket = new WebSocket(address);
+    const sent = token();
+    socket = new WebSocket(`${scheme}://${location.host}${withToken(path)}`);
     socket.addEventListener("open", () => {
       delay = 0.5;
       onStatus(true, null);
@@ -20,9 +26,13 @@ export function connectEvents({ onMessage, onStatus, url }) {
       try { message = JSON.parse(event.data); } catch { return; }
       onMessage(message);
     });
-    socket.addEventListener("close", () => {
+    socket.addEventListener("close", async (event) => {
       if (closed) return;
       onStatus(false, delay);
+      if (event.code === UNAUTHORIZED && await requestToken(sent, event.reason)) {
+        open();
+        return;
+      }
       timer = setTimeout(open, delay * 1000);
       delay = Math.min(delay * 2, 5);
     });

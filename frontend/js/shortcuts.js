@@ -16,9 +16,20 @@ export const SHORTCUTS = [
   { action: "gripper", keys: ["g"], label: "Open / close the gripper" },
   { action: "step-larger", keys: ["]"], label: "Larger jog step" },
   { action: "step-smaller", keys: ["["], label: "Smaller jog step" },
+  { action: "select-previous", keys: [","], label: "Select the previous step" },
+  { action: "select-next", keys: ["."], label: "Select the next step" },
+  { action: "step-up", keys: ["<"], label: "Move the selected step up" },
+  { action: "step-down", keys: [">"], label: "Move the selected step down" },
+  { action: "rerecord", keys: ["c"], label: "Re-record the selected step at the robot's pose" },
+  { action: "add-example", keys: ["x"], label: "Add an example to the selected pick step (jog above the object first)" },
+  { action: "retrain", keys: ["t"], label: "Retrain the selected pick step's model" },
+  { action: "heatmap", keys: ["h"], label: "Show / hide the selected pick step's heat map on the camera" },
   { action: "replay", keys: ["Enter"], label: "Replay the open demonstration" },
+  { action: "replay-step", keys: ["o"], label: "Replay the selected step on its own" },
+  { action: "pause", keys: ["k", "Pause"], label: "Pause / resume the replay" },
   { action: "stop", keys: [" "], label: "Stop the replay" },
   { action: "estop", keys: ["Escape"], label: "Emergency stop" },
+  { action: "scene-randomise", keys: ["z"], label: "Put the chosen scene object at a random pose" },
   { action: "new-demo", keys: ["n"], label: "New demonstration (type its name, Enter)" },
   { action: "help", keys: ["?"], label: "Show / hide this help" },
 ];
@@ -76,15 +87,20 @@ export function installShortcuts(run) {
   });
 }
 
-// Each button with data-action gets its shortcut in its tooltip.
-export function addTooltips(root = document) {
-  for (const button of root.querySelectorAll("[data-action]")) {
-    const shortcut = shortcutFor(button.dataset.action);
-    if (!shortcut) continue;
-    const base = button.dataset.title || shortcut.label;
-    button.dataset.title = base;
-    button.title = `${base} (${describeKeys(shortcut)})`;
+// A button with data-action gets its shortcut in its tooltip (after its own data-title, if any).
+export function addTooltip(button) {
+  const shortcut = shortcutFor(button.dataset.action);
+  if (!shortcut) {
+    if (button.dataset.title) button.title = button.dataset.title;
+    return;
   }
+  const base = button.dataset.title || shortcut.label;
+  button.dataset.title = base;
+  button.title = `${base} (${describeKeys(shortcut)})`;
+}
+
+export function addTooltips(root = document) {
+  for (const button of root.querySelectorAll("[data-action]")) addTooltip(button);
 }
 
 export function renderHelp(tbody) {

@@ -9,6 +9,7 @@ from sqlalchemy.orm import Session
 
 from server.core.config import Settings
 from server.db.database import Database
+from server.errors import MAX_ID
 from server.services.robot import RobotService
 from server.services.scene import SceneService
 
@@ -58,6 +59,10 @@ ReadSessionDep = Annotated[Session, Depends(get_read_session)]
 RobotServiceDep = Annotated[RobotService, Depends(get_robot_service)]
 SceneServiceDep = Annotated[SceneService, Depends(get_scene_service)]
 WaitQuery = Annotated[bool | None, Depends(wait_query)]
+# Paging and id filters of list endpoints, bounded like row ids (larger ones cannot bind).
+OffsetQuery = Annotated[int, Query(ge=0, le=MAX_ID, description="items to skip")]
+LimitQuery = Annotated[int, Query(ge=1, le=200, description="items at most")]
+IdFilterQuery = Annotated[int | None, Query(ge=1, le=MAX_ID, description="only those of this id")]
 
 
 def resolve_wait(body_wait: bool | None, query_wait: bool | None) -> bool:

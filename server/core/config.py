@@ -6,13 +6,17 @@ upper case, e.g. ``COBOT_PORT=9000`` or ``COBOT_DATABASE_URL=postgresql+psycopg:
 
 from __future__ import annotations
 
+import json
+import re
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 DEFAULT_DATA_DIR = Path("~/.cobot")
+ORIGIN = re.compile(r"^https?://[^/?#\s]+$")
+"""A browser origin: scheme, host and port, nothing after."""
 
 
 class Settings(BaseSettings):
@@ -57,7 +61,16 @@ class Settings(BaseSettings):
     renderer: Literal["auto", "egl", "tiny"] = "auto"
     scene_preset: str = Field("default", min_length=1)
     api_token: str | None = Field(None, repr=False)
-    """Reserved for authenticating API clients; binding a non-loopback host requires it."""
+    """When set, every request under ``/api`` but ``/api/health`` must carry it, as
+    ``Authorization: Bearer <token>`` or (WebSocket, images) ``?access_token=<token>``
+    (:mod:`server.api.security`); binding a non-loopback host requires it."""
+    cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    """Browser origins of other sites allowed to call the API (CORS), e.g.
+    ``COBOT_CORS_ORIGINS=http://hmi.local:3000,https://mes.example`` or a JSON list; empty (the
+    default): only the server's own page."""
+    max_body_bytes: int = Field(1024 * 1024, ge=1024, le=1024**3)
+    """Largest request body accepted (413 beyond it); the archive import has its own, larger
+    limit (``server.services.archive.MAX_ARCHIVE_BYTES``)."""
 
     @field_validator("default_controllers")
     @classmethod
@@ -66,6 +79,24 @@ class Settings(BaseSettings):
         if set(value) != actions:
             raise ValueError(f"give a controller for exactly the actions {sorted(actions)}, got {sorted(value)}")
         return value
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, value: Any) -> Any:
+        if isinstance(value, str):  # from the environment: a JSON list or comma-separated
+            text = value.strip()
+            value = json.loads(text) if text.startswith("[") else text.split(",")
+        return value
+
+    @field_validator("cors_origins")
+    @classmethod
+    def _check_origins(cls, value: list[str]) -> list[str]:
+        origins = [origin.strip().rstrip("/") for origin in value if origin.strip()]
+        for origin in origins:
+            if origin != "*" and not ORIGIN.match(origin):
+                raise ValueError(f"{origin!r} is not an origin: give scheme://host[:port] without "
+                                 "a path, e.g. http://10.0.0.5:8000")
+        return origins
 
     @field_validator("data_dir")
     @classmethod

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import re
-from datetime import datetime, timezone
+from datetime import datetime
 from typing import Annotated, Literal
 
 from pydantic import (
@@ -27,7 +27,7 @@ from pydantic import (
     model_validator,
 )
 
-from server.db.models import ACTIONS
+from server.db.models import ACTIONS, as_utc
 from server.services.frames import MAX_FRAME_PIXELS
 from sim_backend.kinematics import FINGER_MAX, JOINT_LOWER, JOINT_UPPER, Workspace
 
@@ -84,16 +84,11 @@ def _within_joint_limits(value: list[float]) -> list[float]:
     return value
 
 
-def _as_utc(value: datetime) -> datetime:
-    # SQLite hands timestamps back without a zone; they are UTC.
-    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value
-
-
 Sha256 = Annotated[str, StringConstraints(pattern=SHA256_PATTERN)]
 Position = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3), AfterValidator(_inside_workspace)]
 Orientation = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4), AfterValidator(_unit_quaternion)]
 Joints = Annotated[list[FiniteFloat], Field(min_length=7, max_length=7), AfterValidator(_within_joint_limits)]
-Timestamp = Annotated[datetime, AfterValidator(_as_utc)]
+Timestamp = Annotated[datetime, AfterValidator(as_utc)]
 
 
 class ManifestModel(BaseModel):

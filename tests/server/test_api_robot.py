@@ -299,6 +299,18 @@ def test_stop_when_idle_reports_no_motion(client):
     assert response.status_code == 200 and response.json()["stopped_motion"] is None
 
 
+def test_the_state_says_whether_the_estop_is_engaged(client):
+    assert state(client)["estop_engaged"] is False
+    client.post("/api/robot/estop")
+    try:
+        assert state(client)["estop_engaged"] is True
+        assert client.post("/api/robot/stop").json()["state"]["estop_engaged"] is True
+        assert client.post("/api/robot/jog", json={"dx": 0.01}).status_code == 409
+    finally:
+        cleared = client.post("/api/robot/estop/clear").json()
+    assert cleared["state"]["estop_engaged"] is False and state(client)["estop_engaged"] is False
+
+
 def test_estop_halts_a_motion_and_refuses_motion_until_cleared(client, ready_robot):
     moving = client.post("/api/robot/move/joints", json={
         "positions": [0.6, -0.4, 0.2, -2.0, 0.1, 1.7, 0.4], "speed": 0.1, "wait": False})

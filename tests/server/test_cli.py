@@ -87,3 +87,26 @@ def test_db_upgrade_then_current_reports_the_latest_revision(monkeypatch, tmp_pa
                                             ("example.org", False)])
 def test_is_loopback(host, loopback):
     assert cli.is_loopback(host) is loopback
+
+
+def test_worker_trains_as_many_runs_at_once_as_configured(monkeypatch, tmp_path):
+    """``--workers``, else ``COBOT_TRAINING_WORKERS`` (a container is configured by variables)."""
+    import workers.consumer as consumer_module
+
+    consumers = []
+
+    class FakeConsumer:
+        def __init__(self, queue, workers: int = 1, embedded: bool = False) -> None:
+            consumers.append(workers)
+
+        def run(self) -> None:
+            pass
+
+    monkeypatch.setattr(consumer_module, "TrainingConsumer", FakeConsumer)
+    monkeypatch.setenv("COBOT_DATA_DIR", str(tmp_path))
+    for name in ("COBOT_DATABASE_URL", "COBOT_REDIS_URL"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("COBOT_TRAINING_WORKERS", "3")
+    assert cli.main(["worker"]) == 0
+    assert cli.main(["worker", "--workers", "2"]) == 0
+    assert consumers == [3, 2]

@@ -12,7 +12,8 @@ from server.core.config import Settings
 
 @pytest.fixture(autouse=True)
 def clean_environment(monkeypatch):
-    for name in ("HOST", "PORT", "DATA_DIR", "DATABASE_URL", "CAMERA_FPS", "REALTIME", "API_TOKEN"):
+    for name in ("HOST", "PORT", "DATA_DIR", "DATABASE_URL", "CAMERA_FPS", "REALTIME", "API_TOKEN",
+                 "CORS_ORIGINS", "MAX_BODY_BYTES"):
         monkeypatch.delenv(f"COBOT_{name}", raising=False)
 
 
@@ -57,3 +58,28 @@ def test_default_controllers_must_name_every_action():
     with pytest.raises(ValidationError, match="exactly the actions"):
         Settings(default_controllers={"move": "joint"})
     assert Settings().default_controllers["pick"] == "smart_grasp"
+
+
+@pytest.mark.parametrize("value", ["http://hmi.local:3000, https://mes.example/",
+                                   '["http://hmi.local:3000", "https://mes.example"]'])
+def test_cors_origins_come_comma_separated_or_as_a_json_list(monkeypatch, value):
+    monkeypatch.setenv("COBOT_CORS_ORIGINS", value)
+    assert Settings().cors_origins == ["http://hmi.local:3000", "https://mes.example"]
+
+
+def test_cors_origins_and_body_limit_defaults():
+    settings = Settings()
+    assert settings.cors_origins == [] and settings.max_body_bytes == 1024 * 1024
+
+
+@pytest.mark.parametrize("origin", ["hmi.local", "http://hmi.local/page", "ftp://hmi.local"])
+def test_a_cors_origin_that_is_not_an_origin_is_rejected(monkeypatch, origin):
+    monkeypatch.setenv("COBOT_CORS_ORIGINS", origin)
+    with pytest.raises(ValidationError, match="is not an origin: give scheme://host"):
+        Settings()
+
+
+def test_cors_origins_that_are_not_json_say_so(monkeypatch):
+    monkeypatch.setenv("COBOT_CORS_ORIGINS", '["http://hmi.local"')
+    with pytest.raises(ValidationError, match="cors_origins"):
+        Settings()

@@ -1,5 +1,6 @@
 """Nothing an operator recorded is lost when the server dies: SIGKILL mid-way through a loop of
-recordings, restart, and every acknowledged step is there, intact."""
+recordings, or right after edits of every kind, restart, and every acknowledged write is there,
+intact, in a database that passes SQLite's integrity check."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import time
 import cv2
 import httpx
 import numpy as np
+
+from server.db.backup import sqlite_integrity_errors
 
 
 def test_acknowledged_steps_survive_a_sigkill_of_the_server(live_server_factory):
@@ -55,3 +58,44 @@ def test_acknowledged_steps_survive_a_sigkill_of_the_server(live_server_factory)
             assert png.status_code == 200
             image = cv2.imdecode(np.frombuffer(png.content, np.uint8), cv2.IMREAD_COLOR)
             assert image.shape == (480, 640, 3)
+
+
+def test_every_kind_of_acknowledged_write_survives_a_sigkill_and_the_database_stays_sound(
+        live_server_factory, tmp_path):
+    database_file = tmp_path / "data" / "cobot.db"  # live_server_factory's data dir
+    server = live_server_factory(COBOT_REALTIME="false")
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        def ok(response: httpx.Response, status: int = 200) -> dict:
+            assert response.status_code == status, response.text
+            return response.json() if response.content else {}
+
+        kept, edited, deleted = (ok(client.post("/api/demonstrations", json={"name": name}), 201)["id"]
+                                 for name in ("kept", "edited", "deleted"))
+        steps = {(demo, action): ok(client.post(f"/api/demonstrations/{demo}/steps",
+                                                json={"action": action}), 201)["id"]
+                 for demo, action in ((kept, "move"), (kept, "pick"), (kept, "place"),
+                                      (edited, "move"), (edited, "place"), (deleted, "move"))}
+        ok(client.patch(f"/api/demonstrations/{kept}", json={"name": "kept, renamed"}))
+        ok(client.post(f"/api/demonstrations/{kept}/steps/{steps[kept, 'pick']}/examples"), 201)
+        ok(client.patch(f"/api/demonstrations/{edited}/steps/{steps[edited, 'place']}",
+                        json={"controller": "joint"}))
+        ok(client.delete(f"/api/demonstrations/{edited}/steps/{steps[edited, 'move']}"), 204)
+        ok(client.delete(f"/api/demonstrations/{deleted}"), 204)
+        acknowledged = {demo: ok(client.get(f"/api/demonstrations/{demo}")) for demo in (kept, edited)}
+        server.kill()  # at once: no shutdown handler, no checkpoint
+
+    assert sqlite_integrity_errors(database_file) == []  # as the crash left it
+    restarted = live_server_factory(COBOT_REALTIME="false")
+    with httpx.Client(base_url=restarted.url, timeout=30) as client:
+        for demo, before in acknowledged.items():
+            assert client.get(f"/api/demonstrations/{demo}").json() == before
+        assert acknowledged[kept]["name"] == "kept, renamed"
+        assert [s["action"] for s in acknowledged[kept]["steps"]] == ["move", "pick", "place"]
+        assert acknowledged[kept]["steps"][1]["example_count"] == 1
+        assert [(s["action"], s["controller"]) for s in acknowledged[edited]["steps"]] == [("place", "joint")]
+        assert client.get(f"/api/demonstrations/{deleted}").status_code == 404
+        for before in acknowledged.values():
+            for step in before["steps"]:
+                assert client.get(step["frame_url"]).status_code == 200
+    restarted.stop()
+    assert sqlite_integrity_errors(database_file) == []

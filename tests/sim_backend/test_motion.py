@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sim_backend.kinematics import READY_POSE
-from sim_backend.robot import MotionRefused, MotionStatus, Pose, RobotBusy
+from sim_backend.robot import GripperResult, MotionRefused, MotionStatus, Pose, RobotBusy
 from sim_backend.sim_panda import SimPanda, SimPandaConfig, top_down_orientation
 from sim_backend.trajectories import quaternion_angle
 
@@ -270,3 +270,20 @@ def test_connect_with_an_unknown_preset_fails_cleanly():
     with pytest.raises(UnknownObject):
         broken.connect()
     assert not broken.connected
+
+
+def test_a_stopped_gripper_motion_still_reports_its_width(realtime_robot):
+    """An e-stop during a pick's gripper motion: the replay reads the width it was left at."""
+    robot = realtime_robot
+    robot.open_gripper()
+    results = []
+    thread = threading.Thread(target=lambda: results.append(robot.close_gripper()))
+    thread.start()
+    assert _wait_for(lambda: robot.is_moving)
+    robot.wait(0.1)
+    robot.stop()
+    thread.join(10)
+    result = results[0]
+    assert result.status is MotionStatus.STOPPED and isinstance(result, GripperResult)
+    assert 0.0 < result.width < 0.078
+    assert result.width == pytest.approx(robot.get_state().gripper_width, abs=1e-3)

@@ -1,85 +1,30 @@
 """The operator's page in a real browser (Chromium through Playwright), against a real
-``cobot serve``: the keyboard-only workflow, the help overlay and error messages."""
+``cobot serve``: the keyboard-only workflow, the help overlay and error messages, the e-stop.
+(Every test's page must log no errors: the ``page`` fixture checks.)"""
 
 from __future__ import annotations
 
-import math
 import re
-import time
 
 from playwright.sync_api import expect
 
-from sim_backend.scene import BIN_POSITION, TABLE_TOP
-from sim_backend.sim_panda import top_down_orientation
 
-
-def wait_until(predicate, timeout=20.0, what="condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
-def ee_position(api):
-    return api.get("/api/robot/state").json()["ee_pose"]["position"]
-
-
-def move_to(api, position, orientation):
-    response = api.post("/api/robot/move/pose", json={"position": list(position),
-                                                      "orientation": list(orientation)})
-    assert response.status_code == 200, response.text
-
-
-def lego_grasp(api):
-    """The oracle grasp of the lego brick (as ``SceneObject.top_down_grasp``), from the API."""
-    lego = next(o for o in api.get("/api/scene/objects").json() if o["name"] == "lego")
-    cx, cy, _ = lego["center"]
-    height = lego["aabb_max"][2] - lego["aabb_min"][2]
-    z = max(lego["aabb_max"][2] - min(0.025, 0.5 * height), TABLE_TOP + 0.014)
-    yaw = lego["yaw"] + (math.pi / 2 if lego["size"][0] < lego["size"][1] else 0.0)
-    return (cx, cy, z), top_down_orientation((yaw + math.pi / 2) % math.pi - math.pi / 2)
-
-
-def lego_in_bin(api) -> bool:
-    lego = next(o for o in api.get("/api/scene/objects").json() if o["name"] == "lego")
-    x, y, z = lego["center"]
-    return abs(x - BIN_POSITION[0]) < 0.13 and abs(y - BIN_POSITION[1]) < 0.13 and z < 0.08
-
-
-def reset(api):
-    api.post("/api/robot/estop/clear")
-    api.post("/api/robot/gripper", json={"action": "open"})
-    assert api.post("/api/robot/home").status_code == 200
-    api.post("/api/scene/reset", json={"preset": "default"})
-
-
-def create_with_keyboard(page, name):
-    page.keyboard.press("n")
-    expect(page.locator("#new-demo-name")).to_be_focused()
-    page.keyboard.type(name)  # letters that are shortcuts too: ignored while typing
-    page.keyboard.press("Enter")
-    expect(page.locator("#open-demo-name")).to_contain_text(name)
-    expect(page.locator("#new-demo-name")).not_to_be_focused()
-
-
-def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api, screenshots):
-    reset(api)
+def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api, lab, screenshots):
+    wait_until = lab.wait_until
+    lab.reset()
     expect(page.locator("#live")).to_have_text("live")
     page.screenshot(path=screenshots / "01-start.png")
 
-    create_with_keyboard(page, "lego to bin")
+    lab.create_with_keyboard(page, "lego to bin")
     steps = page.locator("#steps li.step")
     expect(steps).to_have_count(0)  # typing "lego to bin" recorded nothing
     expect(page.locator("#demos li.open")).to_contain_text("lego to bin")
 
     # Jog with the keys: X with the arrows, Y with WASD, Z with R/F, yaw with Q/E.
     for key, axis, sign in (("ArrowUp", 0, 1), ("a", 1, 1), ("r", 2, 1), ("f", 2, -1)):
-        before = ee_position(api)
+        before = lab.ee_position()
         page.keyboard.press(key)
-        wait_until(lambda: sign * (ee_position(api)[axis] - before[axis]) > 0.015,
+        wait_until(lambda: sign * (lab.ee_position()[axis] - before[axis]) > 0.015,
                    what=f"the jog of {key}")
         wait_until(lambda: not api.get("/api/robot/state").json()["moving"], what="the jog to end")
     yaw_before = api.get("/api/robot/state").json()["ee_pose"]["rpy"][2]
@@ -96,12 +41,10 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     wait_until(lambda: gripper() > 0.07, what="the gripper to open")
 
     # Record move / pick / move / place, placing the robot through the API between key presses.
-    grasp, down = lego_grasp(api)
-    bx, by, _ = BIN_POSITION
-    plan = (((grasp[0], grasp[1], grasp[2] + 0.25), down, "m"), (grasp, down, "p"),
-            ((bx, by, 0.25), top_down_orientation(0.0), "m"), ((bx, by, 0.15), top_down_orientation(0.0), "l"))
-    for count, (position, orientation, key) in enumerate(plan, start=1):
-        move_to(api, position, orientation)
+    keys = {"move": "m", "pick": "p", "place": "l"}
+    for count, (position, orientation, action) in enumerate(lab.pick_and_place_plan(), start=1):
+        key = keys[action]
+        lab.move_to(position, orientation)
         page.keyboard.press(key)
         expect(steps).to_have_count(count)
         if key == "p":
@@ -114,7 +57,7 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
         what="the thumbnails to load")
     page.screenshot(path=screenshots / "02-recorded.png")
 
-    reset(api)  # the lego back on the table, the robot at home
+    lab.reset()  # the lego back on the table, the robot at home
     page.keyboard.press("Enter")
     status = page.locator("[data-testid=run-status]")
     expect(status).to_contain_text("running")
@@ -125,9 +68,8 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     expect(rows).to_have_count(4)
     expect(rows.locator("td:nth-child(4)")).to_have_text(["succeeded"] * 4)
     expect(page.locator("#messages")).to_contain_text(re.compile(r"Replay \d+ succeeded"))
-    wait_until(lambda: lego_in_bin(api), timeout=5, what="the lego in the bin")
+    wait_until(lab.lego_in_bin, timeout=5, what="the lego in the bin")
     page.screenshot(path=screenshots / "04-replayed.png")
-    assert page.console.errors == []
 
 
 def test_help_overlay_lists_every_shortcut_and_buttons_show_theirs(page, screenshots):
@@ -153,11 +95,10 @@ def test_help_overlay_lists_every_shortcut_and_buttons_show_theirs(page, screens
             assert re.search(r"\(.+\)$", button.get_attribute("title") or ""), button.get_attribute("data-action")
     expect(page.locator("button[data-action=record-pick]")).to_have_attribute("title", re.compile(r"\(P\)"))
     expect(page.locator("button[data-action=estop]")).to_have_attribute("title", re.compile("Escape"))
-    assert page.console.errors == []
 
 
-def test_a_refused_action_shows_the_servers_message(page, api, screenshots):
-    create_with_keyboard(page, "refused pick")
+def test_a_refused_action_shows_the_servers_message(page, lab, screenshots):
+    lab.create_with_keyboard(page, "refused pick")
     page.keyboard.press("p")  # a pick needs a hover step before it: 422
     message = page.locator("#messages .message.error")
     expect(message).to_contain_text("a pick step needs a step before it")
@@ -166,8 +107,9 @@ def test_a_refused_action_shows_the_servers_message(page, api, screenshots):
     page.screenshot(path=screenshots / "06-refused.png")
 
 
-def test_buttons_record_edit_and_delete(page, api):
-    reset(api)
+def test_buttons_record_edit_and_delete(page, api, lab):
+    wait_until = lab.wait_until
+    lab.reset()
     page.locator("#new-demo-name").fill("clicked")
     page.locator("#new-demo button[type=submit]").click()
     expect(page.locator("#open-demo-name")).to_contain_text("clicked")
@@ -191,13 +133,27 @@ def test_buttons_record_edit_and_delete(page, api):
     expect(page.locator("#open-demo-name")).to_have_text("(no demonstration open)")
 
 
-def test_e_stop_from_the_keyboard_refuses_motion_until_cleared(page, api):
+def test_e_stop_from_the_keyboard_refuses_motion_until_released(page, api):
+    expect(page.locator("#estop-state")).to_have_text("off")
     page.keyboard.press("Escape")
     expect(page.locator("#estop-banner")).to_be_visible()
+    expect(page.locator("#estop-state")).to_have_text("ENGAGED")
+    assert api.get("/api/robot/state").json()["estop_engaged"] is True
     assert api.post("/api/robot/jog", json={"dz": 0.01}).status_code == 409
     page.keyboard.press("r")  # a jog now is refused, and the page says why
     expect(page.locator("#messages .message.error").first).to_contain_text("emergency stop")
+    expect(page.locator("#estop-clear")).to_have_text("Release e-stop")
     page.locator("#estop-clear").click()
     expect(page.locator("#estop-banner")).to_be_hidden()
+    expect(page.locator("#estop-state")).to_have_text("off")
     assert api.post("/api/robot/jog", json={"dz": 0.01}).status_code == 200
 
+
+
+def test_an_e_stop_engaged_elsewhere_shows_on_the_page(page, api):
+    """The e-stop state comes with the live robot state: another client's e-stop shows too."""
+    api.post("/api/robot/estop")
+    expect(page.locator("#estop-banner")).to_be_visible()
+    expect(page.locator("#estop-clear")).to_be_visible()
+    api.post("/api/robot/estop/clear")
+    expect(page.locator("#estop-banner")).to_be_hidden()

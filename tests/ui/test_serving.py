@@ -17,8 +17,10 @@ def test_the_page_and_its_modules_are_served_and_the_api_still_answers(tmp_path)
     client = TestClient(app)  # no lifespan: the static files need no robot
     page = client.get("/")
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
-    assert "E-STOP" in page.text and 'src="/api/camera/stream"' in page.text
-    for module in ("js/app.js", "js/shortcuts.js", "js/api.js", "js/events.js"):
+    assert "E-STOP" in page.text and 'id="camera"' in page.text
+    modules = sorted(f"js/{path.name}" for path in (FRONTEND_DIR / "js").glob("*.js"))
+    assert "js/app.js" in modules and "js/shortcuts.js" in modules
+    for module in modules:
         served = client.get(f"/{module}")
         assert served.status_code == 200, module
         assert re.match(r"(text|application)/javascript", served.headers["content-type"]), module

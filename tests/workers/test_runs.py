@@ -196,3 +196,34 @@ def test_a_run_resumes_from_its_checkpoint(database, pick_demonstration, tiny_tr
     done = _run(database, run.id)
     assert done.worker_id == "second" and done.iteration == 20 and len(done.loss_curve) == 20
     assert done.loss_curve[:10] == half.loss_curve[:10]
+
+
+def test_a_queued_run_no_task_stands_for_is_found_once_it_has_waited_long_enough(database, pick_demonstration,
+                                                                                tiny_training):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        run = runs.create_run(session, pick, tiny_training)
+        assert runs.requeue_lost_runs(session, pending=set(), stale_after_s=3600) == []  # just queued
+        time.sleep(0.2)
+        assert runs.requeue_lost_runs(session, pending={run.id}, stale_after_s=0.1) == []  # its task waits
+        assert runs.requeue_lost_runs(session, pending=set(), stale_after_s=0.1) == [run.id]  # no task
+        runs.mark_taken(session, run.id)  # a worker took the task: its training process starts
+        assert runs.requeue_lost_runs(session, pending=set(), stale_after_s=3600) == []
+        time.sleep(0.2)
+        assert runs.requeue_lost_runs(session, pending=set(), stale_after_s=0.1) == [run.id]  # and died
+        assert runs.claim_run(session, run.id, "worker")
+        assert runs.requeue_lost_runs(session, pending=set(), stale_after_s=0.1) == []  # claimed
+
+
+def test_a_worker_that_stops_gives_back_its_run_claimed_or_not(database, pick_demonstration, tiny_training):
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        run = runs.create_run(session, pick, tiny_training)
+        assert runs.release_run(session, run.id, "worker")  # taken off the queue, not claimed yet
+        assert runs.claim_run(session, run.id, "worker")
+        assert not runs.release_run(session, run.id, "another worker")
+        assert runs.release_run(session, run.id, "worker")
+    assert _run(database, run.id).status == "queued"
+    with database.session() as session:
+        runs.cancel_run(session, run.id)
+        assert not runs.release_run(session, run.id, "worker")  # over: nothing to enqueue

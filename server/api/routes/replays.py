@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request, status
+from fastapi import APIRouter, Depends, Request, status
 
-from server.api.deps import get_replay_service
+from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, get_replay_service
 from server.replay_schemas import (
     ControllerOut,
     ReplayRequest,
@@ -55,9 +55,8 @@ def replay_step(demonstration_id: int, step_id: int, body: StepReplayRequest,
 
 
 @router.get("/replays", response_model=ReplayRunList)
-def list_replays(service: ReplayServiceDep, demonstration_id: int | None = None,
-                 offset: Annotated[int, Query(ge=0)] = 0,
-                 limit: Annotated[int, Query(ge=1, le=200)] = 50) -> ReplayRunList:
+def list_replays(service: ReplayServiceDep, demonstration_id: IdFilterQuery = None,
+                 offset: OffsetQuery = 0, limit: LimitQuery = 50) -> ReplayRunList:
     rows, total = service.list(demonstration_id, offset, limit)
     return ReplayRunList(items=[ReplayRunOut.from_row(r) for r in rows], total=total)
 

@@ -28,12 +28,12 @@ MOTION_RESPONSES = {
 def _answer(record: MotionRecord, service: RobotService, response: Response) -> MotionOut:
     if not record.done:
         response.status_code = status.HTTP_202_ACCEPTED
-    return MotionOut.from_record(record, service.state())
+    return MotionOut.from_record(record, RobotStateOut.of(service))
 
 
 @router.get("/state", response_model=RobotStateOut)
 def get_state(service: RobotServiceDep) -> RobotStateOut:
-    return RobotStateOut.from_state(service.state())
+    return RobotStateOut.of(service)
 
 
 @router.get("/motion", response_model=MotionOut, responses={404: {"description": "no motion yet"}})
@@ -42,7 +42,7 @@ def get_motion(service: RobotServiceDep) -> MotionOut:
     record = service.last_motion
     if record is None:
         raise HTTPException(404, "no motion has been run since the server started")
-    return MotionOut.from_record(record, service.state())
+    return MotionOut.from_record(record, RobotStateOut.of(service))
 
 
 @router.post("/jog", response_model=MotionOut, responses=MOTION_RESPONSES)
@@ -91,7 +91,7 @@ def stop(service: RobotServiceDep) -> StopOut:
     """Halt any motion now and hold position. Never refused while the robot moves."""
     interrupted = service.stop()
     return StopOut(stopped_motion=interrupted.motion_id if interrupted else None,
-                   estop_engaged=service.estop_engaged, state=RobotStateOut.from_state(service.state()))
+                   estop_engaged=service.estop_engaged, state=RobotStateOut.of(service))
 
 
 @router.post("/estop", response_model=StopOut)
@@ -100,10 +100,10 @@ def estop(service: RobotServiceDep) -> StopOut:
     until ``POST /api/robot/estop/clear``."""
     interrupted = service.estop()
     return StopOut(stopped_motion=interrupted.motion_id if interrupted else None,
-                   estop_engaged=True, state=RobotStateOut.from_state(service.state()))
+                   estop_engaged=True, state=RobotStateOut.of(service))
 
 
 @router.post("/estop/clear", response_model=StopOut)
 def clear_estop(service: RobotServiceDep) -> StopOut:
     service.clear_estop()
-    return StopOut(estop_engaged=False, state=RobotStateOut.from_state(service.state()))
+    return StopOut(estop_engaged=False, state=RobotStateOut.of(service))

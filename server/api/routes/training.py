@@ -4,11 +4,9 @@ progress (:mod:`server.services.training_events`)."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from fastapi import APIRouter, Request, status
 
-from fastapi import APIRouter, Query, Request, status
-
-from server.api.deps import SessionDep
+from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, SessionDep
 from server.errors import Conflict, InvalidRequest, NotFound, check_id
 from server.services import demonstrations as store
 from server.training_schemas import TrainingRunList, TrainingRunOut, TrainRequest
@@ -44,9 +42,8 @@ def train_step(demonstration_id: int, step_id: int, session: SessionDep, request
 
 
 @router.get("/training-runs", response_model=TrainingRunList)
-def list_training_runs(session: SessionDep, step_id: int | None = None,
-                       offset: Annotated[int, Query(ge=0)] = 0,
-                       limit: Annotated[int, Query(ge=1, le=200)] = 50) -> TrainingRunList:
+def list_training_runs(session: SessionDep, step_id: IdFilterQuery = None,
+                       offset: OffsetQuery = 0, limit: LimitQuery = 50) -> TrainingRunList:
     rows, total = runs.list_runs(session, step_id, offset, limit)
     return TrainingRunList(items=[TrainingRunOut.from_row(r) for r in rows], total=total)
 

@@ -71,3 +71,20 @@ def test_sqlite_reads_do_not_wait_for_a_writer(sqlite_url):
             writer.close()
     finally:
         database.dispose()
+
+
+def test_processes_upgrading_a_fresh_database_at_once_all_succeed(database_url):
+    """A server and its workers start together on an empty database (docker compose up): one
+    migrates, the others wait for it and find the schema at head."""
+    import subprocess
+    import sys
+
+    code = f"from server.db.migrate import upgrade; upgrade({database_url!r})"
+    processes = [subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE) for _ in range(4)]
+    errors = [process.communicate(timeout=120)[1].decode() for process in processes]
+    assert [process.returncode for process in processes] == [0] * 4, "\n".join(errors)
+    engine = make_engine(database_url)
+    try:
+        assert current_revision(engine) == head_revision(database_url)
+    finally:
+        engine.dispose()

@@ -1,0 +1,58 @@
+// The simulated scene: the objects on the table; put one at a random pose, or reset the scene
+// to a preset.
+import { register } from "./actions.js";
+import { get, post } from "./api.js";
+import { $, degrees, el, fmt } from "./dom.js";
+import { attempt, say } from "./messages.js";
+import { on } from "./store.js";
+
+const where = (object) => `(${fmt(object.center[0], 2)}, ${fmt(object.center[1], 2)}), yaw ${degrees(object.yaw, 0)}`;
+
+function renderObjects(objects) {
+  const select = $("#scene-object");
+  const chosen = select.value;
+  select.replaceChildren(...objects.map((o) => el("option", { value: o.name, textContent: o.name })));
+  if (objects.some((o) => o.name === chosen)) select.value = chosen;
+  $("#scene-objects").replaceChildren(...objects.map((o) =>
+    el("li", { dataset: { name: o.name }, textContent: `${o.name} at ${where(o)}` })));
+  if (!objects.length) $("#scene-objects").append(el("li", { textContent: "The table is empty." }));
+}
+
+async function loadScene() {
+  const objects = await attempt("Could not list the scene's objects", () => get("/api/scene/objects"));
+  if (objects) renderObjects(objects);
+}
+
+async function loadPresets() {
+  const library = await attempt("Could not read the scene presets", () => get("/api/scene/library"));
+  if (!library) return;
+  $("#scene-preset").replaceChildren(...library.presets.map((name) => el("option", { value: name, textContent: name })));
+  if (library.presets.includes("default")) $("#scene-preset").value = "default";
+}
+
+async function randomise() {
+  const name = $("#scene-object").value;
+  if (!name) {
+    say("There is no object on the table to move: reset the scene first.", "error");
+    return;
+  }
+  const moved = await attempt(`Could not move ${name}`, () => post(`/api/scene/objects/${encodeURIComponent(name)}/randomize`));
+  if (!moved) return;
+  say(`Moved ${name} to ${where(moved)}.`);
+  await loadScene();
+}
+
+async function reset() {
+  const preset = $("#scene-preset").value || "default";
+  const objects = await attempt("Could not reset the scene", () => post("/api/scene/reset", { preset }));
+  if (!objects) return;
+  say(`Scene reset to “${preset}”.`);
+  renderObjects(objects);
+}
+
+export function installScene() {
+  register({ "scene-randomise": randomise, "scene-reset": reset });
+  on("token", () => Promise.all([loadScene(), loadPresets()]));
+  loadScene();
+  loadPresets();
+}

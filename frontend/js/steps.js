@@ -1,0 +1,286 @@
+// The open demonstration's steps: recording, selection, the per-step buttons (replay this step,
+// re-record, add an example, move up / down, delete), drag and drop to reorder, the controller.
+import { register } from "./actions.js";
+import { del, get, patch, post } from "./api.js";
+import { withToken } from "./auth.js";
+import { $, actionButton, el, fmtVector, plural } from "./dom.js";
+import { attempt, say } from "./messages.js";
+import { emit, on, selectedStep, stepName, store } from "./store.js";
+
+const CONTROLLERS = ["default", "joint", "cartesian", "smart_grasp"];
+
+const stepsUrl = (step) => `/api/demonstrations/${step.demonstration_id}/steps/${step.id}`;
+
+// -- the open demonstration -------------------------------------------------------------------
+
+export async function openDemo(id, { select } = {}) {
+  const demo = await attempt("Could not open the demonstration", () => get(`/api/demonstrations/${id}`));
+  if (!demo) return;
+  const changed = store.demo?.id !== demo.id;
+  setDemo(demo, select ?? (changed ? defaultSelection(demo) : store.selectedStepId));
+}
+
+export async function refreshDemo(options) {
+  if (store.demo) await openDemo(store.demo.id, options);
+}
+
+export function closeDemo(id) {
+  if (store.demo?.id === id) setDemo(null, null);
+}
+
+function setDemo(demo, selectedId) {
+  store.demo = demo;
+  renderSteps();
+  emit("demo", demo);
+  select(demo?.steps.some((s) => s.id === selectedId) ? selectedId : defaultSelection(demo));
+}
+
+// The first pick step (what the training panel and the heat map are about), else the first step.
+function defaultSelection(demo) {
+  const steps = demo?.steps ?? [];
+  return (steps.find((s) => s.action === "pick") ?? steps[0])?.id ?? null;
+}
+
+function select(id) {
+  const changed = store.selectedStepId !== id;
+  store.selectedStepId = id;
+  for (const item of document.querySelectorAll("#steps li.step")) {
+    const selected = Number(item.dataset.id) === id;
+    item.classList.toggle("selected", selected);
+    if (selected) item.setAttribute("aria-current", "true");
+    else item.removeAttribute("aria-current");
+  }
+  if (changed) emit("selection", selectedStep());
+}
+
+function selectRelative(offset) {
+  const steps = store.demo?.steps ?? [];
+  if (!steps.length) return;
+  const at = steps.findIndex((s) => s.id === store.selectedStepId);
+  const next = at < 0 ? 0 : Math.max(0, Math.min(steps.length - 1, at + offset));
+  select(steps[next].id);
+  document.querySelector(`#steps li.step[data-id="${steps[next].id}"]`)?.scrollIntoView({ block: "nearest" });
+}
+
+// -- rendering --------------------------------------------------------------------------------
+
+function renderSteps() {
+  const demo = store.demo;
+  $("#open-demo-name").textContent = demo ? `— ${demo.name}` : "(no demonstration open)";
+  $("#open-demo-name").classList.toggle("muted", !demo);
+  const list = $("#steps");
+  if (!demo) {
+    list.replaceChildren();
+    return;
+  }
+  list.replaceChildren(...demo.steps.map(stepItem));
+  if (!demo.steps.length) {
+    list.append(el("li", { className: "muted", textContent: "No steps yet: jog the robot and record Move, Pick or Place." }));
+  }
+}
+
+function stepItem(step) {
+  const last = step.position === store.demo.steps.length - 1;
+  const item = el("li", { className: `step ${step.action}`, draggable: true, dataset: { id: step.id } },
+    el("span", { className: "handle", textContent: "⋮⋮", title: "Drag to reorder", ariaHidden: "true" }),
+    thumbnail(step),
+    el("div", { className: "step-text" },
+      el("strong", { className: "action", textContent: `${step.position + 1}. ${step.action}` }),
+      el("span", { className: "pose muted", textContent: fmtVector(step.ee_position) }),
+      step.action === "pick" && el("span", { className: "muted examples", textContent: plural(step.example_count, "extra example") }),
+      step.wants_example && el("span", { className: "warn", textContent: "missed on replay: add an example" })),
+    controllerSelect(step),
+    el("div", { className: "step-buttons" },
+      actionButton("replay-step", "▶ Replay", { args: [step], title: "Replay this step on its own" }),
+      actionButton("rerecord", "Re-record", { args: [step], title: "Re-record this step at the robot's pose" }),
+      step.action === "pick" && actionButton("add-example", "+ Example", { args: [step],
+        title: "Add an example of this pick: the camera frame and pose of the robot now (jog above the object first)" }),
+      moveButton(step, -1, step.position === 0),
+      moveButton(step, 1, last),
+      el("span", { className: "sep" }),
+      actionButton("delete-step", "Delete", { className: "small danger", args: [step], title: "Delete this step" })));
+  item.addEventListener("click", (event) => {
+    if (!event.target.closest("button, select")) select(step.id);
+  });
+  installDrag(item, step);
+  return item;
+}
+
+function thumbnail(step) {
+  const img = el("img", { className: "thumb", alt: `step ${step.position + 1}` });
+  if (step.thumbnail_url) img.src = withToken(step.thumbnail_url);
+  return img;
+}
+
+function controllerSelect(step) {
+  const select = el("select", { className: "controller", title: "Controller used to replay this step" },
+    ...CONTROLLERS.map((name) => el("option", { value: name, textContent: name })));
+  select.value = step.controller ?? "default";
+  select.addEventListener("change", () => setController(step, select));
+  return select;
+}
+
+function moveButton(step, direction, disabled) {
+  const button = actionButton(direction < 0 ? "step-up" : "step-down", direction < 0 ? "↑" : "↓",
+    { args: [step], title: `Move this step ${direction < 0 ? "up" : "down"}` });
+  button.disabled = disabled;
+  button.setAttribute("aria-label", `Move step ${step.position + 1} ${direction < 0 ? "up" : "down"}`);
+  return button;
+}
+
+// -- drag and drop ----------------------------------------------------------------------------
+
+let dragged = null; // the step being dragged
+
+function installDrag(item, step) {
+  item.addEventListener("dragstart", (event) => {
+    dragged = step;
+    event.dataTransfer.effectAllowed = "move";
+    event.dataTransfer.setData("text/plain", String(step.id));
+    item.classList.add("dragging");
+  });
+  item.addEventListener("dragend", () => {
+    dragged = null;
+    item.classList.remove("dragging");
+    clearDropMarks();
+  });
+  item.addEventListener("dragover", (event) => {
+    if (!dragged || dragged.id === step.id) return;
+    event.preventDefault();
+    event.dataTransfer.dropEffect = "move";
+    clearDropMarks();
+    item.classList.add(dropsBefore(item, event) ? "drop-before" : "drop-after");
+  });
+  item.addEventListener("dragleave", () => item.classList.remove("drop-before", "drop-after"));
+  item.addEventListener("drop", (event) => {
+    event.preventDefault();
+    const moving = dragged;
+    clearDropMarks();
+    if (!moving || moving.id === step.id) return;
+    // Dropped before or after this step: where that is once the dragged step has left its place.
+    let position = step.position + (dropsBefore(item, event) ? 0 : 1);
+    if (moving.position < position) position -= 1;
+    if (position !== moving.position) moveStep(moving, position);
+  });
+}
+
+function dropsBefore(item, event) {
+  const box = item.getBoundingClientRect();
+  return event.clientY < box.top + box.height / 2;
+}
+
+function clearDropMarks() {
+  for (const item of document.querySelectorAll("#steps .drop-before, #steps .drop-after")) {
+    item.classList.remove("drop-before", "drop-after");
+  }
+}
+
+// -- step actions -----------------------------------------------------------------------------
+
+// The step an action is about: the one whose button was pressed, else the selected one.
+export function targetStep(step, { pick = false } = {}) {
+  const target = step ?? selectedStep();
+  if (!target) {
+    say(store.demo ? "Select a step first (click it, or , and .)." : "Open a demonstration first.", "error");
+    return null;
+  }
+  if (pick && target.action !== "pick") {
+    say(`${stepName(target)} is not a pick step: select a pick step.`, "error");
+    return null;
+  }
+  return target;
+}
+
+async function record(action) {
+  if (!store.demo) {
+    say("Open or create a demonstration first.", "error");
+    return;
+  }
+  const step = await attempt(`Could not record a ${action} step`, () =>
+    post(`/api/demonstrations/${store.demo.id}/steps`, { action }));
+  if (!step) return;
+  let note = `Recorded step ${step.position + 1}: ${action}.`;
+  if (step.gripper?.error) say(`The ${action} step is recorded but the gripper failed: ${step.gripper.error}`, "error");
+  else if (action === "pick") note += step.gripper?.holding_object ? ` Holding ${step.gripper.holding_object}.` : " The gripper holds nothing.";
+  say(note);
+  if (store.demo?.id === step.demonstration_id && step.position === store.demo.steps.length) {
+    setDemo({ ...store.demo, steps: [...store.demo.steps, step] }, step.id); // appended: no need to reload
+  } else {
+    await refreshDemo({ select: step.id });
+  }
+  if (step.training_run_id) emit("training.started", { id: step.training_run_id, step_id: step.id });
+}
+
+export async function addExample(given) {
+  const step = targetStep(given, { pick: true });
+  if (!step) return;
+  const example = await attempt(`Could not add an example to ${stepName(step)}`, () =>
+    post(`${stepsUrl(step)}/examples`));
+  if (!example) return;
+  say(`Added an example to ${stepName(step)}` + (example.training_run_id ? ": its model retrains." : "."));
+  if (store.demo?.id === step.demonstration_id) await refreshDemo();
+  if (example.training_run_id) emit("training.started", { id: example.training_run_id, step_id: step.id });
+}
+
+async function rerecord(given) {
+  const step = targetStep(given);
+  if (!step) return;
+  const updated = await attempt(`Could not re-record ${stepName(step)}`, () => post(`${stepsUrl(step)}/rerecord`));
+  if (!updated) return;
+  say(`Re-recorded ${stepName(step)} at ${fmtVector(updated.ee_position)}.`);
+  await refreshDemo();
+}
+
+async function moveStep(step, position) {
+  // A move button pressed from the keyboard keeps the focus (on the step's new button).
+  const focused = document.activeElement?.closest?.("#steps button[data-action^='step-']")?.dataset.action;
+  const demo = await attempt(`Could not move ${stepName(step)}`, () =>
+    post(`${stepsUrl(step)}/move`, { position }));
+  if (!demo) return;
+  setDemo(demo, step.id);
+  if (focused) document.querySelector(`#steps li.step[data-id="${step.id}"] button[data-action=${focused}]`)?.focus();
+}
+
+function moveBy(given, offset) {
+  const step = targetStep(given);
+  if (!step) return;
+  const position = step.position + offset;
+  if (position < 0 || position >= store.demo.steps.length) return;
+  return moveStep(step, position);
+}
+
+async function setController(step, select) {
+  const controller = select.value === "default" ? null : select.value;
+  const updated = await attempt(`Could not change step ${step.position + 1}'s controller`, () =>
+    patch(stepsUrl(step), { controller }));
+  if (!updated) {
+    select.value = step.controller ?? "default";
+    return;
+  }
+  step.controller = updated.controller;
+  say(`Step ${step.position + 1} replays with ${updated.controller ?? "its action's default"}.`);
+}
+
+async function deleteStep(given) {
+  const step = targetStep(given);
+  if (!step) return;
+  const done = await attempt(`Could not delete step ${step.position + 1}`, () => del(stepsUrl(step)));
+  if (done === undefined) return;
+  await refreshDemo();
+}
+
+export function installSteps() {
+  register({
+    "record-move": () => record("move"),
+    "record-pick": () => record("pick"),
+    "record-place": () => record("place"),
+    "select-previous": () => selectRelative(-1),
+    "select-next": () => selectRelative(1),
+    "step-up": (step) => moveBy(step, -1),
+    "step-down": (step) => moveBy(step, 1),
+    rerecord,
+    "add-example": addExample,
+    "delete-step": deleteStep,
+  });
+  on("token", () => refreshDemo()); // the thumbnails' URLs carry the token
+}
