@@ -148,6 +148,7 @@ BENCHMARKS = {
     "camera": "camera stream frame rate and robot-state latency, idle and while a model trains",
     "grasp": "the paper's Table 1 in simulation: Smart grasp vs Cartesian replay, and in clutter",
     "ui": "operator page in Chromium: record key to thumbnail on screen, camera fps it displays",
+    "load": "camera viewers plus a steady API request rate: errors, API latency, server memory",
 }
 
 
