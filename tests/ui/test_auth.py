@@ -61,7 +61,9 @@ def test_the_page_asks_for_the_token_once_keeps_it_and_sends_it(page, lab, scree
     expect(page.locator("#token-reason")).to_contain_text("the API token is wrong")  # asked again
     give_token(page, TOKEN)
     expect(dialog).to_be_hidden()
-    assert page.evaluate("() => sessionStorage.getItem('cobot.apiToken')") == TOKEN
+    # the dialog's "close" event, which keeps the token, comes a moment after it is hidden
+    lab.wait_until(lambda: page.evaluate("() => sessionStorage.getItem('cobot.apiToken')") == TOKEN,
+                   what="the token kept in sessionStorage")
 
     expect(page.locator("#live")).to_have_text("live")  # the WebSocket, with ?access_token=
     expect(page.locator("#estop-state")).to_have_text("off")  # GET /api/robot/state
