@@ -29,7 +29,29 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-class ServerProcess:
+class _CobotProcess:
+    """A ``cobot`` subprocess (``self.process``, once started) that can be killed or stopped."""
+
+    process: subprocess.Popen | None = None
+
+    def kill(self) -> None:
+        """SIGKILL: no shutdown handlers, no flushing (a worker's training process dies with it
+        and its run's heartbeat goes stale)."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(signal.SIGKILL)
+            self.process.wait(timeout=10)
+
+    def stop(self) -> None:
+        """SIGTERM, then SIGKILL after 20 s (a worker's runs in progress go back to the queue)."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+class ServerProcess(_CobotProcess):
     def __init__(self, data_dir: str | Path, env: dict[str, str] | None = None) -> None:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -60,20 +82,6 @@ class ServerProcess:
         self._log.seek(0)
         return self._log.read().decode(errors="replace")
 
-    def kill(self) -> None:
-        """SIGKILL: no shutdown handlers, no flushing."""
-        if self.process is not None and self.process.poll() is None:
-            self.process.send_signal(signal.SIGKILL)
-            self.process.wait(timeout=10)
-
-    def stop(self) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.kill()
-
     def __enter__(self) -> "ServerProcess":
         return self.start()
 
@@ -81,7 +89,7 @@ class ServerProcess:
         self.stop()
 
 
-class WorkerProcess:
+class WorkerProcess(_CobotProcess):
     """A ``cobot worker`` with ``env`` over this process's environment. Its ``pid`` is part of the
     ``worker_id`` of every run it trains."""
 
@@ -97,18 +105,3 @@ class WorkerProcess:
     @property
     def pid(self) -> int:
         return self.process.pid
-
-    def kill(self) -> None:
-        """SIGKILL: its training process dies with it and its run's heartbeat goes stale."""
-        if self.process is not None and self.process.poll() is None:
-            self.process.send_signal(signal.SIGKILL)
-            self.process.wait(timeout=10)
-
-    def stop(self) -> None:
-        """SIGTERM: its runs in progress go back to the queue."""
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.kill()
