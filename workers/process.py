@@ -53,7 +53,7 @@ def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale
 
     with_session(mark_taken, run_id)  # until the child claims the run, this says it is not lost
     job = json.dumps({"database_url": database_url, "run_id": run_id, "worker_id": worker_id,
-                      "stale_after_s": stale_after_s, "nice": nice})
+                      "stale_after_s": stale_after_s, "nice": nice, "parent_pid": os.getpid()})
     child = subprocess.Popen([sys.executable, "-m", "workers.process"], stdin=subprocess.PIPE)
     try:
         child.stdin.write(job.encode())
@@ -80,9 +80,15 @@ def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale
 
 def main() -> int:
     _die_with_parent()
-    parent = os.getppid()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     job = json.loads(sys.stdin.read())
+    # A parent that died before the line above armed PR_SET_PDEATHSIG left this process to
+    # another parent: then the run is not ours to train (the worker that took it is gone, and
+    # the run goes back to the queue as lost).
+    parent = int(job.get("parent_pid", os.getppid()))
+    if os.getppid() != parent:
+        log.warning("training run %s: the worker that started this process is gone", job["run_id"])
+        return 0
     if job.get("nice"):
         # Training takes every core it is given; the camera renderer, the physics thread and the
         # API of a `cobot serve` beside it must come first (measured by `cobot bench camera`).
