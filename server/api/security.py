@@ -52,6 +52,9 @@ _NO_TOKEN = ("this server requires its API token (COBOT_API_TOKEN): send the hea
 _WRONG_TOKEN = ("the API token is wrong: send the server's COBOT_API_TOKEN, as "
                 f"'Authorization: Bearer <token>' or ?{TOKEN_QUERY_PARAMETER}=<token>")
 _WRONG_SCHEME = "the Authorization header must be 'Bearer <token>', with the server's COBOT_API_TOKEN"
+# A WebSocket close reason is at most 123 bytes: the same two cases, shorter.
+_WEBSOCKET_NO_TOKEN = f"this server requires its API token (COBOT_API_TOKEN): add ?{TOKEN_QUERY_PARAMETER}=<token>"
+_WEBSOCKET_WRONG_TOKEN = f"the API token is wrong: add ?{TOKEN_QUERY_PARAMETER}=<the server's COBOT_API_TOKEN>"
 
 
 def large_body_limits() -> dict[str, int]:
@@ -112,8 +115,8 @@ class TokenAuthMiddleware:
         if (await receive())["type"] != "websocket.connect":
             return
         await send({"type": "websocket.accept"})
-        await send({"type": "websocket.close", "code": WEBSOCKET_UNAUTHORIZED,
-                    "reason": f"API token missing or wrong: add ?{TOKEN_QUERY_PARAMETER}=<token>"})
+        reason = _WEBSOCKET_NO_TOKEN if detail == _NO_TOKEN else _WEBSOCKET_WRONG_TOKEN
+        await send({"type": "websocket.close", "code": WEBSOCKET_UNAUTHORIZED, "reason": reason})
 
 
 class _RedactAccessTokens(logging.Filter):

@@ -84,11 +84,14 @@ def test_health_the_page_and_the_docs_stay_open(secured):
 
 
 def test_the_events_websocket_is_closed_with_4401_without_the_token(secured):
-    for url in ("/api/events", "/api/events?access_token=wrong"):
+    """The reason says, as a 401 does, whether the token was missing or wrong (the page shows it
+    in its token dialog, whichever request was refused first)."""
+    for url, says in (("/api/events", "requires its API token"), ("/api/events?access_token=wrong", "is wrong")):
         with secured.websocket_connect(url) as ws:
             with pytest.raises(WebSocketDisconnect) as closed:
                 ws.receive_json()
         assert closed.value.code == 4401 and "access_token" in closed.value.reason
+        assert says in closed.value.reason and len(closed.value.reason.encode()) <= 123
 
 
 def test_the_events_websocket_streams_with_the_token(secured):
