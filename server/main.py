@@ -78,7 +78,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         app.state.training = TrainingService(database, queue, app.state.events, settings.auto_train)
         log.info("connecting the robot")
         await anyio.to_thread.run_sync(active.connect)
-        service = RobotService(active, camera_fps=settings.camera_fps)
+        service = RobotService(active, camera_fps=settings.camera_fps, limits=settings.safety_limits())
         app.state.robot_service = service
         app.state.scene_service = SceneService(active)
         engine = ReplayEngine(service, app.state.controllers, events=app.state.events,

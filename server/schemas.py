@@ -175,6 +175,22 @@ class MotionOut(BaseModel):
         return out
 
 
+class WorkspaceOut(BaseModel):
+    lower: list[float] = Field(description="x, y, z metres, base frame")
+    upper: list[float]
+
+
+class SafetyLimitsOut(BaseModel):
+    """What every motion is checked against (:mod:`sim_backend.safety`)."""
+
+    workspace: WorkspaceOut = Field(description="box the end effector stays in")
+    joint_lower: list[float] = Field(description="radians")
+    joint_upper: list[float]
+    speed_limit: float = Field(description="cap on every motion's speed fraction")
+    max_linear_speed: float = Field(description="fastest twist at speed 1, m/s")
+    max_angular_speed: float = Field(description="fastest twist turn at speed 1, rad/s")
+
+
 class StopOut(BaseModel):
     stopped_motion: int | None = Field(None, description="id of the motion that was interrupted")
     estop_engaged: bool = Field(False, description="motion is refused until the e-stop is cleared")

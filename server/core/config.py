@@ -7,12 +7,16 @@ upper case, e.g. ``COBOT_PORT=9000`` or ``COBOT_DATABASE_URL=postgresql+psycopg:
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+from sim_backend.kinematics import Workspace
+from sim_backend.safety import SafetyLimits
 
 DEFAULT_DATA_DIR = Path("~/.cobot")
 ORIGIN = re.compile(r"^https?://[^/?#\s]+$")
@@ -56,6 +60,14 @@ class Settings(BaseSettings):
         default_factory=lambda: {"move": "joint", "pick": "smart_grasp", "place": "cartesian"})
     """Controller per action for steps that neither the run nor the step overrides, e.g.
     ``COBOT_DEFAULT_CONTROLLERS='{"move": "cartesian", "pick": "cartesian", "place": "cartesian"}'``."""
+    workspace_lower: tuple[float, float, float] = Workspace().lower
+    """Lower corner (x, y, z metres, robot base frame) of the box the end effector must stay in,
+    for every motion (jog, replay, controllers, 3D view), e.g. ``COBOT_WORKSPACE_LOWER='[0.2, -0.5, 0.02]'``."""
+    workspace_upper: tuple[float, float, float] = Workspace().upper
+    """Upper corner of that box."""
+    speed_limit: float = Field(1.0, gt=0.0, le=1.0)
+    """Cap on every motion's speed, as a fraction of the arm's (e.g. 0.25 for a cell where people
+    work beside the arm): faster requests run at this speed."""
     realtime: bool = True
     """Run the simulation at wall-clock rate (false: as fast as the CPU allows)."""
     renderer: Literal["auto", "egl", "tiny"] = "auto"
@@ -107,6 +119,28 @@ class Settings(BaseSettings):
     @classmethod
     def _empty_is_none(cls, value: str | None) -> str | None:
         return value or None
+
+    @field_validator("workspace_lower", "workspace_upper")
+    @classmethod
+    def _finite_corner(cls, value: tuple[float, float, float]) -> tuple[float, float, float]:
+        if not all(math.isfinite(v) and abs(v) <= 2.0 for v in value):
+            raise ValueError(f"give finite coordinates within 2 m of the robot base, got {list(value)}")
+        return value
+
+    @model_validator(mode="after")
+    def _workspace_is_a_box(self) -> "Settings":
+        if not all(lo < hi for lo, hi in zip(self.workspace_lower, self.workspace_upper)):
+            raise ValueError(f"COBOT_WORKSPACE_LOWER {list(self.workspace_lower)} must be below "
+                             f"COBOT_WORKSPACE_UPPER {list(self.workspace_upper)} on every axis")
+        return self
+
+    @property
+    def workspace(self) -> Workspace:
+        return Workspace(lower=self.workspace_lower, upper=self.workspace_upper)
+
+    def safety_limits(self) -> SafetyLimits:
+        """The limits every motion is checked against (:mod:`sim_backend.safety`)."""
+        return SafetyLimits(workspace=self.workspace, speed_limit=self.speed_limit)
 
     @model_validator(mode="after")
     def _default_database_url(self) -> "Settings":

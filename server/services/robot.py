@@ -19,11 +19,10 @@ from typing import Callable, Sequence
 import numpy as np
 
 from server.core.config import Settings
-from server.errors import Conflict
 from server.geometry import quaternion_about_z, quaternion_multiply, rotation_matrix
 from server.services.camera import CameraStream
 from sim_backend.camera import WristCameraSpec
-from sim_backend.kinematics import READY_POSE, PandaKinematics, Workspace
+from sim_backend.kinematics import PandaKinematics, Workspace
 from sim_backend.robot import (
     GripperResult,
     MotionRefused,
@@ -33,14 +32,11 @@ from sim_backend.robot import (
     RobotBusy,
     RobotState,
 )
+from sim_backend.safety import EStopEngaged, SafeRobot, SafetyLimits
 from sim_backend.scene import PRESETS
 from sim_backend.sim_panda import SimPanda, SimPandaConfig
 
 log = logging.getLogger(__name__)
-
-
-class EStopEngaged(Conflict):
-    """A motion was asked for while the emergency stop is engaged (409)."""
 
 
 # How long a non-blocking request waits for the motion to be planned and started.
@@ -60,6 +56,7 @@ def build_sim_robot(settings: Settings) -> Robot:
         renderer=settings.renderer,
         scene_preset=settings.scene_preset,
         camera=WristCameraSpec(width=settings.camera_width, height=settings.camera_height),
+        workspace=settings.workspace,
     ))
 
 
@@ -98,14 +95,19 @@ class MotionRecord:
 
 
 class RobotService:
-    def __init__(self, robot: Robot, camera_fps: float) -> None:
-        self.robot = robot
+    """``robot``, wrapped in :class:`SafeRobot` with ``limits``: every motion, from whichever part
+    of the server, goes through :attr:`robot` and its checks."""
+
+    def __init__(self, robot: Robot, camera_fps: float, limits: SafetyLimits | None = None) -> None:
+        if not isinstance(robot, SafeRobot):
+            forward = getattr(robot, "forward_kinematics", None)
+            robot = SafeRobot(robot, limits, forward or (lambda q: self._solver().forward(q)))
+        self.robot: SafeRobot = robot
         self.camera = CameraStream(robot, camera_fps)
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cobot-motion")
         self._lock = threading.Lock()
         self._ids = itertools.count(1)
         self._current: MotionRecord | None = None
-        self._estop = threading.Event()
         self._kinematics: PandaKinematics | None = None
         self._kinematics_lock = threading.Lock()
         self._halt_listeners: list[Callable[[], None]] = []
@@ -167,10 +169,13 @@ class RobotService:
 
     # -- kinematics ------------------------------------------------------------------------
     @property
+    def limits(self) -> SafetyLimits:
+        return self.robot.limits
+
+    @property
     def workspace(self) -> Workspace:
-        """The box the end effector must stay in (the backend's own, if it says)."""
-        workspace = getattr(getattr(self.robot, "config", None), "workspace", None)
-        return workspace if isinstance(workspace, Workspace) else Workspace()
+        """The box the end effector must stay in."""
+        return self.robot.limits.workspace
 
     def _solver(self) -> PandaKinematics:
         with self._kinematics_lock:
@@ -179,10 +184,7 @@ class RobotService:
             return self._kinematics
 
     def forward_kinematics(self, joint_positions: Sequence[float]) -> Pose:
-        forward = getattr(self.robot, "forward_kinematics", None)
-        if forward is not None:
-            return forward(joint_positions)
-        return self._solver().forward(joint_positions)
+        return self.robot.forward_kinematics(joint_positions)
 
     def inverse_kinematics(self, pose: Pose, seed: Sequence[float]) -> np.ndarray:
         """Joint angles within the limits that put the end effector at ``pose``, near ``seed``;
@@ -195,9 +197,8 @@ class RobotService:
         without, as soon as the robot moves (or the motion has already finished). Errors that
         refuse the motion (bad target, busy) are raised here in both cases."""
         with self._lock:
-            if self._estop.is_set():
-                raise EStopEngaged("the emergency stop is engaged: clear it (POST /api/robot/estop/clear) "
-                                   "before moving the robot")
+            if self.robot.estop_engaged:
+                raise EStopEngaged()
             self._check_idle_locked()
             record = MotionRecord(next(self._ids), kind, self._executor.submit(motion))
             self._current = record
@@ -236,21 +237,21 @@ class RobotService:
 
     @property
     def estop_engaged(self) -> bool:
-        return self._estop.is_set()
+        return self.robot.estop_engaged
 
     def estop(self) -> MotionRecord | None:
-        """Emergency stop: halt at once from any state, and refuse every motion until cleared.
-        Takes no lock a running motion could hold."""
+        """Emergency stop: halt at once from any state, and refuse every motion until cleared
+        (the latch is the robot layer's, so a controller commanding the arm directly is refused
+        too). Takes no lock a running motion or a waiting request could hold."""
         record = self._current
         running = record if record is not None and not record.done else None
-        self._estop.set()
-        self.robot.stop()
+        self.robot.estop()
         log.warning("emergency stop engaged")
         self.stop()
         return running
 
     def clear_estop(self) -> None:
-        self._estop.clear()
+        self.robot.clear_estop()
         log.warning("emergency stop cleared")
 
     # -- motions ---------------------------------------------------------------------------
@@ -289,10 +290,7 @@ class RobotService:
         return self.run_motion("pose", motion, wait)
 
     def home(self, speed: float, wait: bool = True) -> MotionRecord:
-        home = getattr(self.robot, "home", None)  # a backend may know its own home pose
-        if home is not None:
-            return self.run_motion("home", lambda: home(speed), wait)
-        return self.run_motion("home", lambda: self.robot.move_to_joints(READY_POSE, speed), wait)
+        return self.run_motion("home", lambda: self.robot.home(speed), wait)
 
     def gripper(self, action: str, width: float | None = None, wait: bool = True) -> MotionRecord:
         if action == "open":

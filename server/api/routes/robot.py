@@ -1,7 +1,14 @@
 """Robot state and motion. Motions accept ``wait`` (body or query): with ``wait=false`` the
-answer is 202 while the motion runs; poll ``GET /api/robot/motion`` or the state to follow it."""
+answer is 202 while the motion runs; poll ``GET /api/robot/motion`` or the state to follow it.
+A client that waits for its motion and goes away before it ends (a closed tab in the middle of a
+jog, a dropped network) stops the robot."""
 
-from fastapi import APIRouter, HTTPException, Response, status
+import asyncio
+import logging
+from typing import Any, Callable
+
+from fastapi import APIRouter, HTTPException, Request, Response, status
+from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import RobotServiceDep, WaitQuery, resolve_wait
 from server.schemas import (
@@ -12,11 +19,17 @@ from server.schemas import (
     MoveJointsRequest,
     MovePoseRequest,
     RobotStateOut,
+    SafetyLimitsOut,
     StopOut,
 )
 from server.services.robot import MotionRecord, RobotService
 
+log = logging.getLogger(__name__)
+
 router = APIRouter(prefix="/robot", tags=["robot"])
+
+FOLLOW_PERIOD_S = 0.05
+"""How often a waiting motion request checks whether its motion ended or its client left."""
 
 MOTION_RESPONSES = {
     202: {"model": MotionOut, "description": "accepted, the motion runs (wait=false)"},
@@ -29,6 +42,25 @@ def _answer(record: MotionRecord, service: RobotService, response: Response) -> 
     if not record.done:
         response.status_code = status.HTTP_202_ACCEPTED
     return MotionOut.from_record(record, RobotStateOut.of(service))
+
+
+async def _run(request: Request, service: RobotService, response: Response, wait: bool,
+               start: Callable[..., MotionRecord], *args: Any) -> MotionOut:
+    """Start a motion with ``start(*args, wait=False)`` (in a thread: planning takes a while) and,
+    when the client waits, follow it to its end while watching the connection: if the client
+    leaves, the motion is stopped (nobody is there to see where the arm goes)."""
+    record = await run_in_threadpool(lambda: start(*args, wait=False))
+    if wait:
+        while not record.done:
+            if await request.is_disconnected():
+                log.warning("client left while motion %d (%s) ran: stopping the robot",
+                            record.motion_id, record.kind)
+                await run_in_threadpool(service.stop)
+                break
+            await asyncio.sleep(FOLLOW_PERIOD_S)
+        if record.done:
+            record.future.result()  # a refusal or failure answers as it does for any request
+    return _answer(record, service, response)
 
 
 @router.get("/state", response_model=RobotStateOut)
@@ -45,45 +77,50 @@ def get_motion(service: RobotServiceDep) -> MotionOut:
     return MotionOut.from_record(record, RobotStateOut.of(service))
 
 
+@router.get("/limits", response_model=SafetyLimitsOut)
+def get_limits(service: RobotServiceDep) -> SafetyLimitsOut:
+    """The limits every motion is checked against, whichever part of the server sends it
+    (``COBOT_WORKSPACE_LOWER``, ``COBOT_WORKSPACE_UPPER``, ``COBOT_SPEED_LIMIT``)."""
+    return SafetyLimitsOut(**service.limits.as_dict())
+
+
 @router.post("/jog", response_model=MotionOut, responses=MOTION_RESPONSES)
-def jog(body: JogRequest, service: RobotServiceDep, response: Response, wait: WaitQuery) -> MotionOut:
+async def jog(body: JogRequest, service: RobotServiceDep, request: Request, response: Response,
+              wait: WaitQuery) -> MotionOut:
     """A small straight-line move (and turn) relative to the current end-effector pose."""
-    record = service.jog((body.dx, body.dy, body.dz), body.dyaw, body.frame, body.speed,
-                         resolve_wait(body.wait, wait))
-    return _answer(record, service, response)
+    return await _run(request, service, response, resolve_wait(body.wait, wait), service.jog,
+                      (body.dx, body.dy, body.dz), body.dyaw, body.frame, body.speed)
 
 
 @router.post("/move/joints", response_model=MotionOut, responses=MOTION_RESPONSES)
-def move_joints(body: MoveJointsRequest, service: RobotServiceDep, response: Response,
-                wait: WaitQuery) -> MotionOut:
-    record = service.move_joints(body.positions, body.speed, resolve_wait(body.wait, wait))
-    return _answer(record, service, response)
+async def move_joints(body: MoveJointsRequest, service: RobotServiceDep, request: Request,
+                      response: Response, wait: WaitQuery) -> MotionOut:
+    return await _run(request, service, response, resolve_wait(body.wait, wait), service.move_joints,
+                      body.positions, body.speed)
 
 
 @router.post("/move/pose", response_model=MotionOut, responses=MOTION_RESPONSES)
-def move_pose(body: MovePoseRequest, service: RobotServiceDep, response: Response,
-              wait: WaitQuery) -> MotionOut:
+async def move_pose(body: MovePoseRequest, service: RobotServiceDep, request: Request,
+                    response: Response, wait: WaitQuery) -> MotionOut:
     """A straight-line move of the end effector to a pose in the base frame."""
-    record = service.move_pose(body.position, body.orientation, body.speed,
-                               resolve_wait(body.wait, wait))
-    return _answer(record, service, response)
+    return await _run(request, service, response, resolve_wait(body.wait, wait), service.move_pose,
+                      body.position, body.orientation, body.speed)
 
 
 @router.post("/home", response_model=MotionOut, responses=MOTION_RESPONSES)
-def home(service: RobotServiceDep, response: Response, wait: WaitQuery,
-         body: HomeRequest | None = None) -> MotionOut:
+async def home(service: RobotServiceDep, request: Request, response: Response, wait: WaitQuery,
+               body: HomeRequest | None = None) -> MotionOut:
     """A joint move to the ready pose."""
     body = body or HomeRequest()
-    record = service.home(body.speed, resolve_wait(body.wait, wait))
-    return _answer(record, service, response)
+    return await _run(request, service, response, resolve_wait(body.wait, wait), service.home, body.speed)
 
 
 @router.post("/gripper", response_model=MotionOut, responses=MOTION_RESPONSES)
-def gripper(body: GripperRequest, service: RobotServiceDep, response: Response,
-            wait: WaitQuery) -> MotionOut:
+async def gripper(body: GripperRequest, service: RobotServiceDep, request: Request,
+                  response: Response, wait: WaitQuery) -> MotionOut:
     """Open (to a width) or close the gripper; the answer says what it holds."""
-    record = service.gripper(body.action, body.width, resolve_wait(body.wait, wait))
-    return _answer(record, service, response)
+    return await _run(request, service, response, resolve_wait(body.wait, wait), service.gripper,
+                      body.action, body.width)
 
 
 @router.post("/stop", response_model=StopOut)
