@@ -38,6 +38,7 @@ from server.services.replays import ReplayService
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
 from server.services.training_events import publish_training_progress
+from server.services.viewer import Viewer
 from sim_backend.robot import Robot
 from workers.consumer import TrainingConsumer
 from workers.queue import TrainingQueue
@@ -85,6 +86,13 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
                               defaults=settings.default_controllers)
         app.state.replay_service = ReplayService(database, engine)
         warm_up = _warm_up_renderer(active) if owned else None
+        viewer = None
+        if settings.viser_enabled:  # the 3D view; a taken port leaves it off, not the server
+            viewer = Viewer(service, database, host=settings.host, port=settings.viser_port,
+                            events=app.state.events,
+                            hand_guiding=settings.api_token is None)  # viser checks no token
+            await anyio.to_thread.run_sync(viewer.start)
+        app.state.viewer = viewer
         state_task = asyncio.create_task(publish_robot_state(
             app.state.events,
             lambda: RobotStateOut.of(service).model_dump(mode="json"),
@@ -98,6 +106,8 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
                 await anyio.to_thread.run_sync(consumer.start)
             yield
         finally:
+            if viewer is not None:
+                await anyio.to_thread.run_sync(viewer.stop)
             state_task.cancel()
             training_task.cancel()
             if consumer is not None:

@@ -14,6 +14,9 @@ POSTGRES_ADMIN_URL = os.environ.get("COBOT_TEST_POSTGRES_URL",
                                     "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 # The Redis of this machine and of CI; tests that need it skip where it is absent.
 REDIS_URL = os.environ.get("COBOT_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
+# The apps and servers of the tests start no 3D view (they would all want port 8080); the tests
+# of the view turn it on, on a free port (tests/server/test_viewer.py, tests/ui/test_viewer.py).
+os.environ.setdefault("COBOT_VISER_ENABLED", "false")
 
 
 @pytest.fixture(scope="session")

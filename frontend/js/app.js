@@ -13,6 +13,7 @@ import { addTooltips, installShortcuts, renderHelp } from "./shortcuts.js";
 import { installSteps } from "./steps.js";
 import { emit, store } from "./store.js";
 import { installTraining } from "./training.js";
+import { installViewer } from "./viewer.js";
 
 function toggleHelp() {
   $("#help").hidden = !$("#help").hidden;
@@ -29,6 +30,7 @@ function start() {
   installCamera();
   installScene();
   installDemos();
+  installViewer();
   bindButtons();
   $("#help").addEventListener("click", (event) => {
     if (event.target === $("#help")) $("#help").hidden = true;

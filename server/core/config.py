@@ -49,7 +49,11 @@ class Settings(BaseSettings):
     """Recording a pick step, or adding an example to one, queues a training run for it (one
     still active for the step is cancelled: it trains on out-of-date data). False: train only
     on request (``POST .../steps/{id}/train``)."""
-    viser_port: int = Field(8080, ge=1, le=65535)
+    viser_enabled: bool = True
+    """``cobot serve`` starts the 3D view (viser) on ``viser_port``; false: no 3D view."""
+    viser_port: int = Field(8080, ge=0, le=65535)
+    """Port of the 3D view, on ``host`` (0: any free port). When it is taken the server starts
+    without the 3D view and says why (``GET /api/viewer``, and a warning in its log)."""
     camera_width: int = Field(640, ge=64, le=1920)
     camera_height: int = Field(480, ge=48, le=1080)
     camera_fps: int = Field(15, ge=1, le=60)

@@ -11,7 +11,7 @@ import asyncio
 import logging
 import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +36,7 @@ class EventBus:
     def __init__(self, queue_size: int = 256) -> None:
         self.queue_size = queue_size
         self._subscriptions: set[Subscription] = set()
+        self._listeners: list[Callable[[str, Any], None]] = []
         self._lock = threading.Lock()
 
     @property
@@ -47,11 +48,31 @@ class EventBus:
         event = {"type": event_type, "time": time.time(), "data": data}
         with self._lock:
             subscriptions = list(self._subscriptions)
+            listeners = list(self._listeners)
+        for listener in listeners:
+            try:
+                listener(event_type, data)
+            except Exception:  # noqa: BLE001 - a listener must not break the publisher
+                log.exception("event listener %r failed on %s", listener, event_type)
         for subscription in subscriptions:
             try:
                 subscription.loop.call_soon_threadsafe(subscription._put, event)
             except RuntimeError:  # its loop has closed
                 self.unsubscribe(subscription)
+
+    def listen(self, listener: Callable[[str, Any], None]) -> Callable[[], None]:
+        """Call ``listener(event_type, data)`` for every event from now on, synchronously in the
+        publishing thread (so it sees an event before anything the publisher does next: keep it
+        quick; its exceptions are logged). Returns the function that stops it."""
+        with self._lock:
+            self._listeners.append(listener)
+
+        def stop() -> None:
+            with self._lock:
+                if listener in self._listeners:
+                    self._listeners.remove(listener)
+
+        return stop
 
     def subscribe(self) -> Subscription:
         """A subscription for the calling coroutine's event loop."""

@@ -83,3 +83,17 @@ def test_cors_origins_that_are_not_json_say_so(monkeypatch):
     monkeypatch.setenv("COBOT_CORS_ORIGINS", '["http://hmi.local"')
     with pytest.raises(ValidationError, match="cors_origins"):
         Settings()
+
+
+def test_the_3d_view_is_on_by_default_on_port_8080_and_can_be_turned_off(monkeypatch):
+    monkeypatch.delenv("COBOT_VISER_ENABLED", raising=False)  # the tests turn it off (tests/conftest.py)
+    monkeypatch.delenv("COBOT_VISER_PORT", raising=False)
+    settings = Settings()
+    assert settings.viser_enabled is True and settings.viser_port == 8080
+    monkeypatch.setenv("COBOT_VISER_ENABLED", "false")
+    monkeypatch.setenv("COBOT_VISER_PORT", "0")  # any free port
+    settings = Settings()
+    assert settings.viser_enabled is False and settings.viser_port == 0
+    for port in (-1, 65536):
+        with pytest.raises(ValidationError, match="viser_port"):
+            Settings(viser_port=port)

@@ -4,7 +4,7 @@ from fastapi import APIRouter
 
 from server.api.routes import archive
 from server.api.routes import camera, events, health, replays, robot, scene
-from server.api.routes import demonstrations, frames, learning, training
+from server.api.routes import demonstrations, frames, learning, training, viewer
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)
@@ -19,3 +19,4 @@ api_router.include_router(archive.router)
 api_router.include_router(training.router)
 api_router.include_router(learning.router)
 api_router.include_router(learning.live_router)
+api_router.include_router(viewer.router)

@@ -1,0 +1,63 @@
+"""The 3D view (viser, :mod:`server.services.viewer`): whether it runs and on which port, and
+which demonstration it shows (the page says which one it has open)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+from pydantic import BaseModel, Field
+
+from server.api.deps import ReadSessionDep
+from server.db.models import Demonstration
+from server.errors import MAX_ID, NotFound
+from server.schemas import RequestModel
+
+router = APIRouter(prefix="/viewer", tags=["viewer"])
+
+OFF = "the 3D view is turned off (COBOT_VISER_ENABLED=false)"
+
+
+class ViewerOut(BaseModel):
+    enabled: bool = Field(description="whether the 3D view runs")
+    port: int | None = Field(description="its port on the server's host (open http://<host>:<port>/); "
+                                         "null while off")
+    reason: str | None = Field(description="why it is off (null while it runs)")
+    hand_guiding: bool = Field(description="whether dragging its gizmo moves the robot (off while the "
+                                           "API has a token: the 3D view cannot check it)")
+    demonstration_id: int | None = Field(description="the demonstration asked for (null: the one "
+                                                     "edited last is shown)")
+    shown_demonstration_id: int | None = Field(description="the demonstration whose steps it shows")
+
+
+class ViewerDemonstrationIn(RequestModel):
+    demonstration_id: int | None = Field(None, ge=1, le=MAX_ID,
+                                         description="the demonstration to show; null: the one edited last")
+
+
+def _status(request: Request) -> ViewerOut:
+    viewer = getattr(request.app.state, "viewer", None)
+    if viewer is None:
+        return ViewerOut(enabled=False, port=None, reason=OFF, hand_guiding=False,
+                         demonstration_id=None, shown_demonstration_id=None)
+    status = viewer.status
+    return ViewerOut(enabled=status.enabled, port=status.port, reason=status.reason,
+                     hand_guiding=status.enabled and status.hand_guiding,
+                     demonstration_id=viewer.chosen_demonstration,
+                     shown_demonstration_id=viewer.shown_demonstration if status.enabled else None)
+
+
+@router.get("", response_model=ViewerOut)
+def viewer_status(request: Request) -> ViewerOut:
+    """Whether the 3D view runs, its port, and why not if it does not."""
+    return _status(request)
+
+
+@router.put("/demonstration", response_model=ViewerOut,
+            responses={404: {"description": "no demonstration with this id"}})
+def show_demonstration(body: ViewerDemonstrationIn, request: Request, session: ReadSessionDep) -> ViewerOut:
+    """Show this demonstration's steps in the 3D view (the page calls it when it opens one)."""
+    if body.demonstration_id is not None and session.get(Demonstration, body.demonstration_id) is None:
+        raise NotFound(f"demonstration {body.demonstration_id} does not exist")
+    viewer = getattr(request.app.state, "viewer", None)
+    if viewer is not None:
+        viewer.show_demonstration(body.demonstration_id)
+    return _status(request)
