@@ -11,6 +11,16 @@
 # database; one killed mid-run leaves a run that another worker resumes from its checkpoint.
 # Every setting is a COBOT_* variable (server/core/config.py).
 #
+# A restart of Redis or PostgreSQL loses nothing (docs/benchmarks.md, "Faults"): the server and
+# the workers reconnect by themselves; while PostgreSQL is away the API answers 503 with
+# Retry-After; a training asked for while Redis is away is queued all the same (the database row
+# is the truth) and reaches the queue once Redis is back.
+#
+# Clocks: a training run's heartbeat is written with the database server's clock (PostgreSQL's
+# now()) and compared with the same clock by every worker's reaper, so the workers' own clocks
+# may disagree with it (by minutes, even) without a live run being re-queued as stale or a dead
+# one kept alive. Run NTP on every machine anyway: the logs carry each machine's own time.
+#
 # Only PostgreSQL and Redis, for a `cobot serve` on this machine:
 #   docker compose up -d postgres redis
 #   COBOT_DATABASE_URL=postgresql+psycopg://cobot@127.0.0.1:5432/cobot \

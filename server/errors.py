@@ -1,13 +1,17 @@
 """Errors of the service layer and their HTTP mapping (every error body is ``{"detail": ...}``).
 
-| raised                                  | status |
-|-----------------------------------------|--------|
-| request validation (pydantic)           | 422    |
-| ``MotionRefused``, ``InvalidRequest``   | 422    |
-| ``UnknownObject``, ``NotFound``         | 404    |
-| ``RobotBusy``, ``Conflict``             | 409    |
-| ``NotSupported``                        | 501    |
-| other ``RobotError``, ``TimeoutError``  | 503    |
+| raised                                                   | status |
+|----------------------------------------------------------|--------|
+| request validation (pydantic)                            | 422    |
+| ``MotionRefused``, ``InvalidRequest``                    | 422    |
+| ``UnknownObject``, ``NotFound``                          | 404    |
+| ``RobotBusy``, ``Conflict``                              | 409    |
+| ``NotSupported``                                         | 501    |
+| other ``RobotError``, ``TimeoutError``                   | 503    |
+| a ``DBAPIError`` of an unavailable database (stopped,    | 503, ``Retry-After: 5`` |
+| restarting, unreachable: ``database_unavailable``)       |        |
+
+Any other database error is a bug: a 500, its traceback in the log.
 """
 
 from __future__ import annotations
@@ -18,8 +22,10 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DBAPIError
 
 from server.api.openapi import extend_openapi
+from server.db.engine import database_unavailable
 from sim_backend.robot import MotionRefused, RobotBusy, RobotError, UnknownObject
 
 log = logging.getLogger(__name__)
@@ -51,8 +57,16 @@ class NotSupported(Exception):
     """The connected robot backend cannot do this, e.g. scene edits on real hardware (501)."""
 
 
-def _detail(status: int, message: str) -> JSONResponse:
-    return JSONResponse(status_code=status, content={"detail": message})
+DATABASE_RETRY_AFTER_S = 5
+"""What a 503 for an unavailable database tells the client to wait (a PostgreSQL restart takes
+a few seconds; the connection pool reconnects by itself)."""
+DATABASE_UNAVAILABLE = ("the database is unavailable (stopped, restarting or unreachable): try "
+                        f"again in {DATABASE_RETRY_AFTER_S} seconds; the robot and its camera "
+                        "work meanwhile")
+
+
+def _detail(status: int, message: str, headers: dict[str, str] | None = None) -> JSONResponse:
+    return JSONResponse(status_code=status, content={"detail": message}, headers=headers)
 
 
 def describe_validation_errors(errors: list[dict[str, Any]]) -> str:
@@ -123,6 +137,14 @@ def install_exception_handlers(app: FastAPI) -> None:
     async def _robot_unavailable(_: Request, exc: RobotError) -> JSONResponse:
         log.warning("robot error: %s", exc)
         return _detail(503, f"robot unavailable: {exc}")
+
+    @app.exception_handler(DBAPIError)
+    async def _database_unavailable(request: Request, exc: DBAPIError) -> JSONResponse:
+        if not database_unavailable(exc):
+            raise exc  # a bug: a 500, with its traceback in the log
+        reason = (str(exc.orig).strip().splitlines() or [type(exc.orig).__name__])[0]
+        log.warning("%s %s: database unavailable: %s", request.method, request.url.path, reason)
+        return _detail(503, DATABASE_UNAVAILABLE, {"Retry-After": str(DATABASE_RETRY_AFTER_S)})
 
     @app.exception_handler(TimeoutError)
     async def _timeout(_: Request, exc: TimeoutError) -> JSONResponse:

@@ -12,15 +12,57 @@ Consumer threads only wait: each training runs in a child process (``workers.pro
 from __future__ import annotations
 
 import logging
+import math
 import threading
+import time
 
 from huey.consumer import Consumer
+from redis.exceptions import RedisError
 
 from server.db.database import Database
+from server.db.engine import database_unavailable
 from workers.queue import TrainingQueue
 from workers.runs import requeue_lost_runs, requeue_stale_runs
 
 log = logging.getLogger(__name__)
+
+QUEUE_OUTAGE_LOG_EVERY_S = 60.0
+"""While Redis is unreachable, Huey's consumer threads say so once a minute (each would log a
+traceback several times a second)."""
+
+
+class _QueueOutageLog(logging.Filter):
+    """On Huey's consumer loggers: a failed read of an unreachable queue (a ``RedisError``) is
+    logged as one warning line, and at most once every ``every_s`` per message; the consumer
+    tries again all the while (with a backoff of at most a second), and goes on when it is back."""
+
+    def __init__(self, every_s: float = QUEUE_OUTAGE_LOG_EVERY_S) -> None:
+        super().__init__()
+        self.every_s = every_s
+        self._last: dict[tuple[str, str], float] = {}
+        self._lock = threading.Lock()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        error = record.exc_info[1] if record.exc_info else None
+        if not isinstance(error, RedisError):
+            return True
+        key, now = (record.name, str(record.msg)), time.monotonic()
+        with self._lock:
+            if now - self._last.get(key, -self.every_s) < self.every_s:
+                return False
+            self._last[key] = now
+        record.msg = (f"{record.getMessage()}: {type(error).__name__}: {error} (the queue is "
+                      f"unreachable; trying again, said at most every {self.every_s:.0f} s)")
+        record.args, record.exc_info, record.exc_text = (), None, None
+        record.levelno, record.levelname = logging.WARNING, "WARNING"
+        return True
+
+
+def _quiet_queue_outages() -> None:
+    for name in ("huey.consumer.Worker", "huey.consumer.Scheduler", "huey.consumer"):
+        logger = logging.getLogger(name)
+        if not any(isinstance(f, _QueueOutageLog) for f in logger.filters):
+            logger.addFilter(_QueueOutageLog())
 
 
 class _Consumer(Consumer):
@@ -47,29 +89,65 @@ class TrainingConsumer:
         self.consumer.stopping = queue.stopping
         self._reaping = threading.Event()
         self._reaper = threading.Thread(target=self._reap_periodically, name="training-reaper", daemon=True)
+        self._stale_grace_until = 0.0
+        """Until then (``time.monotonic()``; ``inf`` while the database is unavailable to this
+        reaper) no running run is taken for dead because of its heartbeat's age."""
+        _quiet_queue_outages()
 
     def reap(self) -> list[int]:
         """Re-queue (in the database and on the queue) the runs whose heartbeat is stale, and the
-        queued runs whose task a worker took but never started."""
+        queued runs whose task a worker took but never started.
+
+        After the database was unavailable (PostgreSQL restarting), every heartbeat is as old as
+        the outage: for one stale time from the first round that reaches it again, runs are not
+        re-queued as stale, which leaves live workers the time to write theirs (else a restart
+        longer than the stale time would stop every training and resume it from its last
+        checkpoint). A worker that died meanwhile is re-queued after that."""
         pending = self.queue.pending_run_ids()  # before the rows: a task taken meanwhile counts as pending
         database = Database(self.queue.database_url)
         try:
             with database.session() as session:
-                ids = requeue_stale_runs(session, self.queue.stale_after_s)
+                in_grace = time.monotonic() < self._stale_grace_until
+                ids = [] if in_grace else requeue_stale_runs(session, self.queue.stale_after_s)
                 ids += requeue_lost_runs(session, pending | set(ids), self.queue.stale_after_s)
+        except Exception as exc:
+            if database_unavailable(exc):
+                self._stale_grace_until = math.inf
+            raise
         finally:
             database.dispose()
+        if self._stale_grace_until == math.inf:
+            self._stale_grace_until = time.monotonic() + self.queue.stale_after_s
+            log.info("the database is back: runs are not re-queued as stale for %.1f s, while their "
+                     "workers write their heartbeats again", self.queue.stale_after_s)
         for run_id in ids:
             self.queue.enqueue(run_id)
         return ids
 
     def _reap_periodically(self) -> None:
+        """Reap every half stale time. While the database or the queue is unavailable (a restart
+        of PostgreSQL or Redis) the rounds fail, said once per outage in the log; the first round
+        after it re-queues whatever the outage cost: runs whose heartbeats went stale, and runs
+        queued meanwhile that never reached the queue, or whose tasks a restarted Redis lost."""
         interval = max(0.5, self.queue.stale_after_s / 2)
+        failing_since = None
         while True:
             try:
                 self.reap()
-            except Exception:  # noqa: BLE001 - the database may be back at the next round
-                log.exception("could not look for stale training runs")
+            except Exception as exc:  # noqa: BLE001 - the database and queue may be back next round
+                if failing_since is None:
+                    failing_since = time.monotonic()
+                    if database_unavailable(exc) or isinstance(exc, RedisError):
+                        log.warning("could not look for stale or lost training runs (%s: %s); "
+                                    "trying again every %.1f s", type(exc).__name__,
+                                    str(exc).strip().splitlines()[0] if str(exc).strip() else "", interval)
+                    else:
+                        log.exception("could not look for stale or lost training runs")
+            else:
+                if failing_since is not None:
+                    log.warning("looking for stale and lost training runs again, after %.1f s",
+                                time.monotonic() - failing_since)
+                    failing_since = None
             if self._reaping.wait(interval):
                 return
 

@@ -39,8 +39,11 @@ def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale
                            stopping: threading.Event | None = None, nice: int = 0) -> str:
     """Run ``execute_run`` in a child process, ``nice`` steps nicer than this one, and wait for
     it. If ``stopping`` is set meanwhile, end the child and give the run back to the queue:
-    returns ``"released"`` then, else ``"exited <code>"``."""
+    returns ``"released"`` then, else ``"exited <code>"``; ``"database unavailable"`` if the
+    database cannot be reached to start (the run stays queued, and a reaper puts it on the queue
+    again once the database is back)."""
     from server.db.database import Database
+    from server.db.engine import database_unavailable
     from workers.runs import mark_taken, release_run
 
     def with_session(call, *args):
@@ -51,7 +54,14 @@ def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale
         finally:
             database.dispose()
 
-    with_session(mark_taken, run_id)  # until the child claims the run, this says it is not lost
+    try:
+        with_session(mark_taken, run_id)  # until the child claims the run, this says it is not lost
+    except Exception as exc:
+        if not database_unavailable(exc):
+            raise
+        log.warning("training run %d not started: the database is unavailable (%s); it stays queued",
+                    run_id, type(exc.orig).__name__)
+        return "database unavailable"
     job = json.dumps({"database_url": database_url, "run_id": run_id, "worker_id": worker_id,
                       "stale_after_s": stale_after_s, "nice": nice, "parent_pid": os.getpid()})
     child = subprocess.Popen([sys.executable, "-m", "workers.process"], stdin=subprocess.PIPE)

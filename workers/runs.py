@@ -7,6 +7,17 @@ run, or a running one whose heartbeat is stale, can be claimed), and every later
 conditional on still owning it: a run that was cancelled or taken over by another worker stops
 its old worker at the next heartbeat (every half second).
 
+One clock: every timestamp of a run that a worker or reaper compares (heartbeats, above all) is
+taken from the database server (:func:`database_now`), never from the clock of the machine that
+writes it, so a worker whose clock runs behind or ahead cannot make a live run look stale, nor a
+dead one look alive.
+
+The database may go away for a while (PostgreSQL restarting): a training carries on meanwhile,
+writing its heartbeat again as soon as it can; a checkpoint it could not store is skipped (the
+next one stores it); its result waits for the database (:data:`RESULT_RETRY_S`). A run whose
+worker could not write for longer than the stale time is re-queued once the database is back and
+resumes from its last stored checkpoint.
+
 Usage::
 
     with sessions() as session:
@@ -30,7 +41,7 @@ import numpy as np
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
-from server.db.engine import make_engine, make_session_factory
+from server.db.engine import database_unavailable, make_engine, make_session_factory
 from server.db.models import ACTIVE_RUN_STATUSES, Example, Step, TrainingRun, utcnow
 from workers.training import Checkpoint, TrainingConfig, train
 
@@ -42,6 +53,9 @@ STALE_AFTER_S = 30.0
 """A running run whose heartbeat is older than this lost its worker."""
 MAX_NEGATIVE_FRAMES = 32
 """Other demonstrations' hover frames used as negatives (the newest ones)."""
+RESULT_RETRY_S = 300.0
+"""How long a finished training waits for an unavailable database to store its result. Past
+that, the training process gives up: the run goes stale and resumes from its last checkpoint."""
 
 
 class RunRefused(ValueError):
@@ -63,6 +77,15 @@ class TrainingData:
 
 
 # -- creating, cancelling, reading -------------------------------------------------------------
+
+
+def database_now(session: Session) -> datetime:
+    """Now by the database server's clock, read in the session's current transaction (call it
+    inside ``session.begin()``): PostgreSQL's ``now()``, the transaction's start. A SQLite
+    database lives on one machine, whose clock is this process's."""
+    if session.get_bind().dialect.name == "postgresql":
+        return session.scalar(select(func.now()))
+    return utcnow()
 
 
 def _decode(png: bytes) -> np.ndarray:
@@ -118,6 +141,7 @@ def _insert_run(session: Session, step_id: int, config, supersede: bool) -> tupl
         if step is None:
             raise RunNotFound(f"step {step_id} does not exist")
         check_trainable(session, step)
+        now = database_now(session)
         if config is None:
             newest = (session.scalar(select(TrainingRun.config).where(TrainingRun.step_id == step_id)
                                      .order_by(TrainingRun.id.desc()).limit(1)) if supersede else None)
@@ -130,9 +154,9 @@ def _insert_run(session: Session, step_id: int, config, supersede: bool) -> tupl
         if active:
             session.execute(update(TrainingRun).where(
                 TrainingRun.id.in_(active), TrainingRun.status.in_(ACTIVE_RUN_STATUSES))
-                .values(status="cancelled", finished_at=utcnow()))
+                .values(status="cancelled", finished_at=now))
         run = TrainingRun(step_id=step_id, status="queued", config=config.model_dump(mode="json"),
-                          iteration=0, total_iterations=config.iterations, loss_curve=[])
+                          iteration=0, total_iterations=config.iterations, loss_curve=[], created_at=now)
         session.add(run)
         session.flush()
     return run, active
@@ -161,7 +185,7 @@ def cancel_run(session: Session, run_id: int) -> TrainingRun:
     """Mark a queued or running run cancelled; its worker stops within a second.
     :class:`RunConflict` if the run is already over."""
     with session.begin():
-        now = utcnow()
+        now = database_now(session)
         result = session.execute(update(TrainingRun).where(
             TrainingRun.id == run_id, TrainingRun.status.in_(ACTIVE_RUN_STATUSES))
             .values(status="cancelled", finished_at=now))
@@ -169,16 +193,6 @@ def cancel_run(session: Session, run_id: int) -> TrainingRun:
         if result.rowcount == 0:
             raise RunConflict(f"training run {run_id} is already {run.status}")
     return run
-
-
-def fail_queued_run(session: Session, run_id: int, error: str) -> bool:
-    """Mark a run that is still queued failed with ``error`` (it never reached the task queue, so
-    no worker would ever take it); True if it did."""
-    with session.begin():
-        result = session.execute(update(TrainingRun).where(
-            TrainingRun.id == run_id, TrainingRun.status == "queued")
-            .values(status="failed", error=error[:4000], finished_at=utcnow()))
-    return result.rowcount == 1
 
 
 def latest_weights(session: Session, step_id: int) -> bytes | None:
@@ -228,8 +242,8 @@ def load_training_data(session: Session, step: Step) -> TrainingData:
 def requeue_stale_runs(session: Session, stale_after_s: float = STALE_AFTER_S) -> list[int]:
     """Put running runs whose heartbeat is older than ``stale_after_s`` back to queued (their
     worker died); the ids, for the caller to enqueue again. They resume from their checkpoint."""
-    stale_before = utcnow() - timedelta(seconds=stale_after_s)
     with session.begin():
+        stale_before = database_now(session) - timedelta(seconds=stale_after_s)
         ids = list(session.scalars(select(TrainingRun.id).where(
             TrainingRun.status == "running", TrainingRun.heartbeat_at < stale_before)))
         if ids:
@@ -246,9 +260,11 @@ def requeue_lost_runs(session: Session, pending: set[int], stale_after_s: float 
     waiting there): a worker took the task, then died before its training process claimed the
     run. Runs queued, or taken (:func:`mark_taken`), less than ``stale_after_s`` ago are left
     alone: their task may be on its way to the queue, or their training process starting. The
-    ids, for the caller to enqueue again (a duplicate task finds the run claimed and ends)."""
-    stale_before = utcnow() - timedelta(seconds=stale_after_s)
+    ids, for the caller to enqueue again (a duplicate task finds the run claimed and ends).
+    This is also how a run queued while the task queue was unreachable (Redis restarting) gets
+    its task: its row says queued, and no task stands for it."""
     with session.begin():
+        stale_before = database_now(session) - timedelta(seconds=stale_after_s)
         ids = [run_id for run_id in session.scalars(select(TrainingRun.id).where(
             TrainingRun.status == "queued",
             func.coalesce(TrainingRun.heartbeat_at, TrainingRun.created_at) < stale_before))
@@ -264,7 +280,7 @@ def mark_taken(session: Session, run_id: int) -> None:
     :func:`requeue_lost_runs` that it is not lost while the training process starts."""
     with session.begin():
         session.execute(update(TrainingRun).where(TrainingRun.id == run_id, TrainingRun.status == "queued")
-                        .values(heartbeat_at=utcnow()))
+                        .values(heartbeat_at=database_now(session)))
 
 
 def release_run(session: Session, run_id: int, worker_id: str) -> bool:
@@ -284,8 +300,8 @@ def release_run(session: Session, run_id: int, worker_id: str) -> bool:
 
 def claim_run(session: Session, run_id: int, worker_id: str, stale_after_s: float = STALE_AFTER_S) -> bool:
     """Atomically take a queued run, or a running one whose worker went silent."""
-    now = utcnow()
     with session.begin():
+        now = database_now(session)
         result = session.execute(update(TrainingRun).where(
             TrainingRun.id == run_id,
             (TrainingRun.status == "queued") | ((TrainingRun.status == "running")
@@ -322,12 +338,17 @@ class _Reporter:
         return update(TrainingRun).where(TrainingRun.id == self.run_id, TrainingRun.status == "running",
                                          TrainingRun.worker_id == self.worker_id)
 
-    def write(self, **values) -> bool:
-        """A conditional write; False (and the run marked lost) if the run is not ours anymore."""
+    def write(self, finish: bool = False, **values) -> bool:
+        """A conditional write with the heartbeat (and ``finished_at`` if ``finish``); False (and
+        the run marked lost) if the run is not ours anymore. Raises if the database is
+        unavailable."""
         if self.lost.is_set():
             return False
         with self._lock, self.sessions() as session, session.begin():
-            result = session.execute(self._owned().values(heartbeat_at=utcnow(), **values))
+            now = database_now(session)
+            if finish:
+                values["finished_at"] = now
+            result = session.execute(self._owned().values(heartbeat_at=now, **values))
         if result.rowcount != 1:
             log.info("training run %d was cancelled or taken over: stopping", self.run_id)
             self.lost.set()
@@ -337,6 +358,7 @@ class _Reporter:
         return {"iteration": self.iteration, "loss_curve": list(self.curve[:self.iteration])}
 
     def _run(self) -> None:
+        unavailable_since = None
         while not self._done.wait(HEARTBEAT_S):
             if self.abandon is not None and self.abandon():
                 self.lost.set()
@@ -344,8 +366,19 @@ class _Reporter:
             try:
                 if not self.write(**self.progress()):
                     return
-            except Exception:  # noqa: BLE001 - a database hiccup: try again at the next beat
-                log.exception("training run %d: could not write the heartbeat", self.run_id)
+            except Exception as exc:  # noqa: BLE001 - try again at the next beat
+                if not database_unavailable(exc):
+                    log.exception("training run %d: could not write the heartbeat", self.run_id)
+                elif unavailable_since is None:  # once per outage: it beats every half second
+                    unavailable_since = time.monotonic()
+                    log.warning("training run %d: the database is unavailable (%s); training goes "
+                                "on, and so do the heartbeats once it is back", self.run_id,
+                                type(exc.orig or exc).__name__)
+            else:
+                if unavailable_since is not None:
+                    log.warning("training run %d: the database is back after %.1f s", self.run_id,
+                                time.monotonic() - unavailable_since)
+                    unavailable_since = None
 
     def should_stop(self) -> bool:
         return self.lost.is_set() or (self.abandon is not None and self.abandon())
@@ -361,7 +394,15 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
     sessions = make_session_factory(engine)
     try:
         with sessions() as session:
-            if not claim_run(session, run_id, worker_id, stale_after_s):
+            try:
+                claimed = claim_run(session, run_id, worker_id, stale_after_s)
+            except Exception as exc:
+                if not database_unavailable(exc):
+                    raise
+                log.warning("training run %d not claimed: the database is unavailable (%s); the "
+                            "run goes back on the queue once it is back", run_id, type(exc.orig).__name__)
+                return None
+            if not claimed:
                 log.info("training run %d not claimed by %s (taken or over)", run_id, worker_id)
                 return None
         try:
@@ -378,6 +419,10 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
                               if len(curve) == done else (done, run.checkpoint, run.optimizer_state))
                     log.info("training run %d resumes from its checkpoint at iteration %d", run_id, done)
         except Exception as exc:  # noqa: BLE001 - the run records why it failed
+            if database_unavailable(exc):  # not the run's fault: it goes stale and is re-queued
+                log.warning("training run %d: the database became unavailable while loading its "
+                            "data (%s); the run is re-queued once it is back", run_id, type(exc.orig).__name__)
+                return "stopped"
             return _fail(sessions, run_id, worker_id, exc)
 
         curve = list(resume[3]) if resume is not None and len(resume) == 4 else []
@@ -390,8 +435,15 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
                 reporter.iteration = iteration
 
             def on_checkpoint(checkpoint: Checkpoint) -> None:
-                reporter.write(checkpoint=checkpoint.state_dict, optimizer_state=checkpoint.optimizer_state,
-                               checkpoint_iteration=checkpoint.iteration, **reporter.progress())
+                try:
+                    reporter.write(checkpoint=checkpoint.state_dict, optimizer_state=checkpoint.optimizer_state,
+                                   checkpoint_iteration=checkpoint.iteration, **reporter.progress())
+                except Exception as exc:
+                    if not database_unavailable(exc):
+                        raise
+                    log.warning("training run %d: checkpoint at iteration %d not stored, the database "
+                                "is unavailable; training goes on (the next checkpoint stores it)",
+                                run_id, checkpoint.iteration)
 
             try:
                 result = train(data.hover_frames, config, data.negative_frames, on_progress=on_progress,
@@ -403,10 +455,9 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
                 return "stopped"  # cancelled, taken over, or abandoned: the row says which
             metrics = dict(result.metrics)
             metrics.update({f"train_{k}": v for k, v in result.timings.items()})
-            ok = reporter.write(status="succeeded", metrics=metrics, checkpoint=result.state_dict,
-                                optimizer_state=result.optimizer_state, checkpoint_iteration=result.iteration,
-                                iteration=result.iteration, loss_curve=curve[:result.iteration],
-                                finished_at=utcnow())
+            ok = _write_result(reporter, status="succeeded", metrics=metrics, checkpoint=result.state_dict,
+                               optimizer_state=result.optimizer_state, checkpoint_iteration=result.iteration,
+                               iteration=result.iteration, loss_curve=curve[:result.iteration])
             log.info("training run %d %s after %d iterations", run_id, "succeeded" if ok else "was lost",
                      result.iteration)
             return "succeeded" if ok else "stopped"
@@ -414,11 +465,31 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
         engine.dispose()
 
 
+def _write_result(reporter: _Reporter, **values) -> bool:
+    """The run's final write, tried again every heartbeat while the database is unavailable, for
+    up to :data:`RESULT_RETRY_S` (or until the run is not this worker's anymore: re-queued as
+    stale meanwhile, it resumes elsewhere from its last checkpoint)."""
+    deadline = time.monotonic() + RESULT_RETRY_S
+    waiting = False
+    while True:
+        try:
+            return reporter.write(finish=True, **values)
+        except Exception as exc:
+            if not database_unavailable(exc) or time.monotonic() > deadline or reporter.should_stop():
+                raise
+            if not waiting:
+                log.warning("training run %d: trained, waiting for the database to store the result",
+                            reporter.run_id)
+                waiting = True
+            time.sleep(HEARTBEAT_S)
+
+
 def _fail(sessions, run_id: int, worker_id: str, exc: Exception) -> str:
     log.exception("training run %d failed", run_id)
     message = f"{type(exc).__name__}: {exc}"[:4000]
     with sessions() as session, session.begin():
+        now = database_now(session)
         session.execute(update(TrainingRun).where(
             TrainingRun.id == run_id, TrainingRun.worker_id == worker_id, TrainingRun.status == "running")
-            .values(status="failed", error=message, finished_at=utcnow(), heartbeat_at=utcnow()))
+            .values(status="failed", error=message, finished_at=now, heartbeat_at=now))
     return "failed"

@@ -1,4 +1,5 @@
-"""Engines and sessions for SQLite (the embedded default) and PostgreSQL."""
+"""Engines and sessions for SQLite (the embedded default) and PostgreSQL, and how to tell an
+unavailable database (stopped, restarting, unreachable) from a statement that is wrong."""
 
 from __future__ import annotations
 
@@ -6,12 +7,15 @@ from pathlib import Path
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import DBAPIError, InterfaceError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 
 def make_engine(url: str, for_writing: bool = True) -> Engine:
     """An engine for ``url``. SQLite gets WAL, foreign keys and a busy timeout, and its folder
-    is created; every connection of a PostgreSQL engine is checked before use.
+    is created; every connection of a PostgreSQL engine is checked before use
+    (``pool_pre_ping``), so that after a restart of PostgreSQL the pool's dead connections are
+    replaced instead of failing a request each: the first request after the restart succeeds.
 
     On SQLite a writing engine begins every transaction with ``BEGIN IMMEDIATE`` (writers queue
     up instead of deadlocking); a reading one (``for_writing=False``) with a plain ``BEGIN``, so
@@ -48,3 +52,13 @@ def make_engine(url: str, for_writing: bool = True) -> Engine:
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(engine, expire_on_commit=False)
+
+
+def database_unavailable(exc: BaseException) -> bool:
+    """Whether ``exc`` says that the database cannot be used right now (PostgreSQL stopped,
+    starting, restarting or unreachable, a connection it dropped, SQLite locked beyond its busy
+    timeout) rather than that the statement or its data is wrong: the same work may succeed once
+    the database is back. (psycopg and sqlite3 raise ``OperationalError`` for all of these;
+    SQLAlchemy marks any error it recognised as a lost connection ``connection_invalidated``.)"""
+    return isinstance(exc, (OperationalError, InterfaceError)) or (
+        isinstance(exc, DBAPIError) and exc.connection_invalidated)

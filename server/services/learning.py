@@ -51,7 +51,9 @@ HeatMapSource = Literal["live", "stored"]
 
 class TrainingService:
     """Queues training runs: the row first (the truth about a run), then the task on the queue,
-    then ``training.queued`` on the event stream (``training.cancelled`` for runs it supersedes)."""
+    then ``training.queued`` on the event stream (``training.cancelled`` for runs it supersedes).
+    A queue that cannot be reached (Redis down) fails nothing: the run is queued in the database,
+    and a consumer's reaper puts its task on the queue once the queue is back."""
 
     def __init__(self, database: Database, queue: TrainingQueue, events: EventBus, auto_train: bool) -> None:
         self.database = database
@@ -64,7 +66,7 @@ class TrainingService:
         """Queue a run on request. Raises as :func:`workers.runs.create_run` does (a step with an
         active run is a :class:`~workers.runs.RunConflict`: the operator decides, not us)."""
         run = runs.create_run(session, step_id, config)
-        self._enqueue(session, run)
+        self._enqueue(run)
         return run
 
     def retrain(self, step_id: int) -> TrainingRun | None:
@@ -81,7 +83,7 @@ class TrainingService:
                     log.info("training run %d of step %d superseded by run %d", run_id, step_id, run.id)
                     self.events.publish("training.cancelled", {"id": run_id, "step_id": step_id,
                                                                "superseded_by": run.id})
-                self._enqueue(session, run)
+                self._enqueue(run)
             return run
         except runs.RunRefused as exc:  # e.g. a pick recorded with no hover frame before it
             log.info("not training step %d automatically: %s", step_id, exc)
@@ -90,13 +92,16 @@ class TrainingService:
                           "with POST /api/demonstrations/{id}/steps/%d/train", step_id, step_id)
         return None
 
-    def _enqueue(self, session: Session, run: TrainingRun) -> None:
+    def _enqueue(self, run: TrainingRun) -> None:
         try:
             self.queue.enqueue(run.id)
-        except Exception as exc:
-            # Else the run would sit "queued" with no task behind it and block the step.
-            runs.fail_queued_run(session, run.id, f"could not be put on the training queue: {exc}")
-            raise
+        except Exception as exc:  # noqa: BLE001 - e.g. Redis restarting: the run is queued all the same
+            # The row is the truth: the run stays queued, and once the queue is back a consumer's
+            # reaper finds a queued run that no task stands for and puts it on the queue
+            # (workers.runs.requeue_lost_runs, after COBOT_TRAINING_STALE_AFTER_S).
+            log.warning("training run %d is queued, but its task could not be put on the training "
+                        "queue (%s: %s): it goes on the queue once the queue is reachable again",
+                        run.id, type(exc).__name__, exc)
         out = TrainingRunOut.from_row(run)
         self.events.publish("training.queued", out.model_dump(mode="json", exclude={"loss_curve"}))
 

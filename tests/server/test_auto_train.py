@@ -69,20 +69,31 @@ def test_an_example_cancels_the_active_run_and_queues_one_with_the_same_config(a
     assert cancelled["id"] == pick["training_run_id"]
 
 
-def test_recording_succeeds_when_the_queue_fails_and_the_run_is_marked_failed(auto_training, monkeypatch):
+def test_recording_succeeds_when_the_queue_fails_and_the_run_waits_queued_for_the_reaper(auto_training,
+                                                                                       monkeypatch):
+    import time
+
+    from workers.consumer import TrainingConsumer
+
     app, client = auto_training
+    queue = app.state.training.queue
 
     def broken(run_id):
         raise ConnectionError("redis is down")
 
-    monkeypatch.setattr(app.state.training.queue, "enqueue", broken)
+    monkeypatch.setattr(queue, "enqueue", broken)
     demo, pick = record_pick(client)
 
-    assert pick["training_run_id"] is None and pick["gripper"]["action"] == "close"
+    assert pick["gripper"]["action"] == "close"
     [run] = runs_of(client, pick["id"])
-    assert run["status"] == "failed" and "could not be put on the training queue" in run["error"]
-    assert "redis is down" in run["error"]
-    monkeypatch.undo()  # the failed run does not block the next one
+    assert pick["training_run_id"] == run["id"]
+    assert run["status"] == "queued" and run["error"] is None  # the row is the truth
+    assert run["id"] not in queue.pending_run_ids()
+    monkeypatch.undo()  # the queue is back: a consumer's reaper puts the run's task on it
+    monkeypatch.setattr(queue, "stale_after_s", 0.05)
+    time.sleep(0.1)
+    assert TrainingConsumer(queue).reap() == [run["id"]]
+    assert queue.pending_run_ids() == {run["id"]}
     example = ok(client.post(f"/api/demonstrations/{demo}/steps/{pick['id']}/examples"))
     assert runs_of(client, pick["id"])[0]["id"] == example["training_run_id"]
 

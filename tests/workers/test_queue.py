@@ -167,3 +167,58 @@ def test_training_runs_at_the_configured_niceness(setup, pick_demonstration, wai
     assert [os.getpriority(os.PRIO_PROCESS, pid) for pid in children] == [min(19, base + 7)] * len(children)
     with database.session() as session:
         runs.cancel_run(session, run.id)
+
+
+def test_after_a_database_outage_the_reaper_gives_live_runs_a_stale_time_to_beat_again(
+        setup, pick_demonstration, tiny_training, monkeypatch):
+    """Every heartbeat is as old as the outage once the database is back: the reaper's first
+    rounds must not take the runs for dead (their workers beat again within half a second), but
+    one whose worker really died is re-queued a stale time later."""
+    from sqlalchemy.exc import OperationalError
+
+    from workers.consumer import TrainingConsumer
+
+    settings, _, database = setup()
+    _, _, pick = pick_demonstration(database)
+    with database.session() as session:
+        run = runs.create_run(session, pick, tiny_training)
+        assert runs.claim_run(session, run.id, "a worker")
+    queue = TrainingQueue.from_settings(settings.model_copy(update={"training_stale_after_s": 1.0}))
+    reaper = TrainingConsumer(queue)
+    time.sleep(1.2)  # the database is down meanwhile: the heartbeat goes stale
+    monkeypatch.setattr(queue, "database_url", "postgresql+psycopg://postgres@127.0.0.1:1/down")
+    with pytest.raises(OperationalError, match="Connection refused"):
+        reaper.reap()
+    monkeypatch.undo()  # the database is back
+    assert reaper.reap() == []  # stale, but its worker has had no chance to beat yet
+    time.sleep(1.1)
+    assert reaper.reap() == [run.id]  # a stale time later: its worker is gone
+    queue.close()
+
+
+
+def test_while_redis_is_away_the_consumer_logs_a_warning_line_a_minute_not_tracebacks():
+    import logging
+
+    import redis
+
+    from workers.consumer import _QueueOutageLog
+
+    records = []
+    handler = logging.Handler()
+    handler.emit = records.append
+    worker_log = logging.getLogger(f"test.huey.consumer.Worker.{uuid.uuid4().hex[:6]}")
+    worker_log.addHandler(handler)
+    worker_log.addFilter(_QueueOutageLog(every_s=60.0))
+    for _ in range(3):
+        try:
+            raise redis.ConnectionError("Error 111 connecting to 127.0.0.1:6379. Connection refused.")
+        except redis.ConnectionError:
+            worker_log.exception("Error reading from queue")
+    try:
+        raise ValueError("a bug")
+    except ValueError:
+        worker_log.exception("Error reading from queue")  # anything else: as huey logs it
+    assert [r.levelname for r in records] == ["WARNING", "ERROR"]
+    assert records[0].exc_info is None and "Connection refused" in records[0].getMessage()
+    assert records[1].exc_info is not None

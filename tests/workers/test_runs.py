@@ -125,16 +125,6 @@ def test_the_latest_checkpoint_is_found_without_its_bytes(database, pick_demonst
         assert runs.latest_checkpoint(session, untrained) is None
 
 
-def test_a_run_that_never_reached_the_queue_can_be_failed_while_queued_only(database, pick_demonstration):
-    _, _, pick = pick_demonstration(database)
-    with database.session() as session:
-        run = runs.create_run(session, pick, {"iterations": 10})
-        assert runs.fail_queued_run(session, run.id, "could not be put on the training queue: down")
-        assert not runs.fail_queued_run(session, run.id, "again")
-    failed = _run(database, run.id)
-    assert failed.status == "failed" and failed.error.endswith("down") and failed.finished_at is not None
-
-
 def test_only_one_worker_can_claim_a_run(database, pick_demonstration, tiny_training):
     _, _, pick = pick_demonstration(database)
     with database.session() as session:
@@ -227,3 +217,30 @@ def test_a_worker_that_stops_gives_back_its_run_claimed_or_not(database, pick_de
     with database.session() as session:
         runs.cancel_run(session, run.id)
         assert not runs.release_run(session, run.id, "worker")  # over: nothing to enqueue
+
+
+@pytest.mark.parametrize("skew_s", [-3600.0, 3600.0], ids=["worker-clock-behind", "worker-clock-ahead"])
+def test_heartbeats_go_by_the_database_clock_not_the_workers(postgres_url, pick_demonstration,
+                                                              tiny_training, monkeypatch, skew_s):
+    """A worker on a machine whose clock is an hour off writes the same heartbeats as one whose
+    clock is right: its live run is not re-queued (clock behind), and its run goes stale when it
+    dies (clock ahead: a heartbeat written an hour into the future would keep it alive)."""
+    database = Database.open(postgres_url)
+    try:
+        _, _, pick = pick_demonstration(database)
+        with database.session() as session:
+            run = runs.create_run(session, pick, tiny_training)
+        with monkeypatch.context() as worker_machine:  # the worker's clock, an hour off
+            worker_machine.setattr(runs, "utcnow", lambda: utcnow() + timedelta(seconds=skew_s))
+            with database.session() as session:
+                runs.mark_taken(session, run.id)
+                assert runs.claim_run(session, run.id, "skewed worker", stale_after_s=30)
+        with database.session() as session:  # the reaper, on a machine whose clock is right
+            assert runs.requeue_stale_runs(session, stale_after_s=30) == []  # alive
+            heartbeat = runs.get_run(session, run.id).heartbeat_at
+        assert abs((heartbeat - utcnow()).total_seconds()) < 5  # the database's clock, this machine's
+        time.sleep(0.3)  # the worker dies: no more heartbeats
+        with database.session() as session:
+            assert runs.requeue_stale_runs(session, stale_after_s=0.2) == [run.id]
+    finally:
+        database.dispose()
