@@ -16,6 +16,8 @@ exactly the batches the uninterrupted run would have seen.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import io
 import logging
 import math
@@ -192,6 +194,39 @@ def _resume(resume_from, model: GraspNet, optimizer: torch.optim.Optimizer,
     return iteration, curve, (1 if curve or iteration == 0 else iteration + 1)
 
 
+# glibc's mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_GLIBC_DEFAULT_THRESHOLD = 128 * 1024
+_MMAP_THRESHOLD_MAX = 32 * 1024 * 1024  # the largest glibc accepts on 64-bit
+
+
+@contextlib.contextmanager
+def _batch_memory_reused() -> Any:
+    """Keep the memory of freed batches for the next ones while training.
+
+    glibc hands out a block over its mmap threshold as fresh pages and returns them to the
+    system when freed (or trims the heap's top). A batch's tensors (25 MB of crops, as many
+    again for the sampling grid and the jitter) then arrive every iteration as new pages that
+    the kernel must fault in and zero: measured on the 2-core development machine, generating a
+    batch took 34.6 ms that way and 11.1 ms with its memory reused, and the step 37 vs 33 ms.
+    Raising both thresholds for the run keeps the blocks in the heap; they go back afterwards.
+    Elsewhere than glibc this does nothing."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt, malloc_trim = libc.mallopt, libc.malloc_trim
+    except (OSError, AttributeError):
+        yield
+        return
+    mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_MAX)
+    mallopt(_M_TRIM_THRESHOLD, 1024 ** 3)
+    try:
+        yield
+    finally:
+        mallopt(_M_MMAP_THRESHOLD, _GLIBC_DEFAULT_THRESHOLD)
+        mallopt(_M_TRIM_THRESHOLD, _GLIBC_DEFAULT_THRESHOLD)
+        malloc_trim(0)
+
+
 def train(hover_frames: Sequence[np.ndarray] | np.ndarray,
           config: TrainingConfig | Mapping[str, Any] | None = None,
           negatives_from: Sequence[np.ndarray] = (),
@@ -217,6 +252,8 @@ def train(hover_frames: Sequence[np.ndarray] | np.ndarray,
     # handle in microcode: without this a run slows from ~50 to ~250 ms per iteration by its
     # 500th (measured by `cobot bench train`); flushing them to zero changes nothing that matters.
     flushing = torch.set_flush_denormal(True)
+    scope = contextlib.ExitStack()
+    scope.enter_context(_batch_memory_reused())
     try:
         samples = SampleGenerator(hover_frames, negatives_from, config.samples)
         with torch.random.fork_rng(devices=[]):
@@ -285,6 +322,7 @@ def train(hover_frames: Sequence[np.ndarray] | np.ndarray,
         return TrainingResult(state_dict_to_bytes(model.state_dict()), _to_bytes(optimizer.state_dict()),
                               iteration, curve, first, metrics, timings, stopped, config.model_dump(mode="json"))
     finally:
+        scope.close()
         torch.set_num_threads(previous_threads)
         if flushing:
             torch.set_flush_denormal(False)

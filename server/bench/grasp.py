@@ -229,6 +229,7 @@ def run_trial(cell: Workcell, name: str, demonstration_id: int, pick_id: int, pl
     return {"success": success, "wall_s": time.perf_counter() - started,
             "pick_outcome": pick["outcome"] if pick else None, "pick_controller": pick["controller"] if pick else None,
             "held": pick.get("holding_object") if pick else None,
+            "refused_places": details.get("refused_places", []), "clearance": details.get("clearance"),
             "search_and_grasp_s": details.get("search_and_grasp_s"), "servo_iterations": servo.get("iterations"),
             "servo_status": servo.get("status"), "error": next((r["error"] for r in results if r["error"]), None)}
 

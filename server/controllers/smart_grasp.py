@@ -47,6 +47,7 @@ from sim_backend.robot import MotionRefused, MotionStatus, Pose, RobotError
 
 from server.controllers.base import Controller, Outcome, StepContext, StepResult
 from server.controllers.motion import CartesianController, finish_step
+from server.controllers.depth import approach_clearance, project
 from workers.dataset import rotated_windows
 from workers.graspnet import CROP, PHI_LIMIT, GraspNet, cell_to_pixel, decode_angle, frame_to_tensor
 
@@ -85,6 +86,16 @@ class ServoConfig:
     """rad the planned turn keeps from the wrist's limit."""
     bezier: tuple[float, float] = (0.6, 1.0)
     """Inner control values of the cubic Bézier speed profile from (0, 0) to (1, 1)."""
+    max_palm_rise_m: float = 0.033
+    """Before the approach: something under the hand rising more than this above the point the
+    fingertips will reach would take the palm (the Panda's is about 3.7 cm above it)
+    (:mod:`server.controllers.depth`): it is not the demonstrated object, and the search goes on."""
+    max_finger_rise_m: float = 0.012
+    """The same where the open fingers come down: they must reach down beside the object."""
+    max_targets: int = 3
+    """Places the servo may converge on before the step fails (each refused one is avoided)."""
+    avoid_radius_px: float = 48.0
+    """A heat-map peak this close to a refused place (projected into the frame) is not chosen."""
 
 
 def bezier_speed(u: float, controls: tuple[float, float] = (0.6, 1.0)) -> float:
@@ -210,20 +221,31 @@ def turn_candidates(model: GraspNet, rgb: np.ndarray, x: float, y: float, min_qu
     return [_circular_mean(c) for c in clusters if len(c) >= 3]
 
 
+def _near_any(point: tuple[float, float], others: Sequence[tuple[float, float]], radius: float) -> bool:
+    return any(math.hypot(point[0] - x, point[1] - y) < radius for x, y in others)
+
+
 def find_object(model: GraspNet, rgb: np.ndarray, q_map: np.ndarray, min_quality: float = 0.3,
-                max_peaks: int = 4) -> tuple[float, float, list[float]] | None:
+                max_peaks: int = 4, avoid: Sequence[tuple[float, float]] = (),
+                avoid_radius: float = 48.0) -> tuple[float, float, list[float]] | None:
     """Where the demonstrated object is in a frame that may show others like it: of the heat
     map's peaks (cells at least as high as their eight neighbours, Q >= ``min_quality``, highest
     first), the one whose window, turned all the way round, reads a consistent turn
-    (:func:`turn_candidates`; a look-alike's readings scatter), else the highest. Returns its
-    position (x, y) and turn candidates, or ``None`` if nothing in view scores ``min_quality``."""
+    (:func:`turn_candidates`; a look-alike's readings scatter), else the highest. Peaks within
+    ``avoid_radius`` px of a point of ``avoid`` (places already refused) are passed over. Returns
+    its position (x, y) and turn candidates, or ``None`` if nothing else in view scores
+    ``min_quality``."""
     padded = np.pad(q_map, 1, constant_values=-np.inf)
     neighbours = np.stack([padded[1 + dr:padded.shape[0] - 1 + dr, 1 + dc:padded.shape[1] - 1 + dc]
                            for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc])
     peaks = np.argwhere((q_map >= neighbours.max(0)) & (q_map >= min_quality))
     if not len(peaks):
         return None
-    peaks = sorted(peaks.tolist(), key=lambda rc: -q_map[rc[0], rc[1]])[:max_peaks]
+    peaks = [(row, col) for row, col in peaks.tolist()
+             if not _near_any(cell_to_pixel(row, col), avoid, avoid_radius)]
+    if not peaks:
+        return None
+    peaks = sorted(peaks, key=lambda rc: -q_map[rc[0], rc[1]])[:max_peaks]
     found = []
     for row, col in peaks:
         x, y = cell_to_pixel(*_plateau_centre(q_map, row, col))
@@ -392,23 +414,77 @@ class SmartGraspController(Controller):
             moved = robot.move_to_pose(hover, context.speed)  # e.g. a pick step replayed on its own
             if not moved.completed:
                 return finish_step(context, self.name, moved)
-        search = self.servo(context, model)
-        details = {"model": {"run_id": model.run_id, "iteration": model.iteration}, "servo": search}
-        if search["status"] != "converged":
-            robot.stop()
-            outcome = Outcome.CANCELLED if search["status"] == "cancelled" else Outcome.FAILED
-            return StepResult(outcome, self.name, robot.get_state().time - started,
-                              error=search.get("error"), details=details)
-        now = robot.get_state().ee_pose
-        approach = robot.move_to_pose(relative_target(hover, step.pose, now), context.speed)
+        details: dict = {"model": {"run_id": model.run_id, "iteration": model.iteration}}
+        avoid: list[np.ndarray] = []  # places converged on and refused, base frame
+        for _ in range(self.config.max_targets):
+            search = self.servo(context, model, avoid)
+            details["servo"] = search
+            if search["status"] != "converged":
+                robot.stop()
+                outcome = Outcome.CANCELLED if search["status"] == "cancelled" else Outcome.FAILED
+                return StepResult(outcome, self.name, robot.get_state().time - started,
+                                  error=search.get("error"), details=details)
+            now = robot.get_state().ee_pose
+            target = relative_target(hover, step.pose, now)
+            clearance = self._clearance(context, now, target)
+            details["clearance"] = clearance
+            if clearance is None or not clearance["blocked"]:
+                break
+            details.setdefault("refused_places", []).append(clearance)
+            avoid.append(np.asarray(target.position, float))
+            back = robot.move_to_pose(hover, context.speed)  # and look again from where the demonstration did
+            if not back.completed:
+                return finish_step(context, self.name, back)
+        else:
+            return StepResult(Outcome.FAILED, self.name, robot.get_state().time - started,
+                              error=f"every place the servo found ({len(avoid)}) stands too tall for the "
+                                    "demonstrated grasp: the palm would land on it", details=details)
+        approach = robot.move_to_pose(target, context.speed)
         result = finish_step(context, self.name, approach)
         details["search_and_grasp_s"] = robot.get_state().time - started
         return StepResult(result.outcome, self.name, robot.get_state().time - started, result.holding_object,
                           result.error, {**result.details, **details})
 
+    def _clearance(self, context: StepContext, now: Pose, target: Pose) -> dict | None:
+        """How high things stand, in a depth frame taken now, under the hand and where the open
+        fingers come down, above the point the approach brings the fingertips to; ``blocked``
+        when higher than ``max_palm_rise_m`` / ``max_finger_rise_m`` (the hand would come down
+        on them). ``None`` when the robot has no camera model to read depth with."""
+        robot = context.robot
+        camera = getattr(getattr(robot, "config", None), "camera", None)
+        if camera is None:
+            return None
+        frame = robot.capture_frame(include_depth=True)
+        if frame.depth is None:
+            return None
+        grasp_point = rotate_vector(_quat_conj(np.asarray(now.orientation)),
+                                    np.subtract(target.position, now.position))
+        clearance = approach_clearance(frame.depth, camera, grasp_point)
+        if clearance is None:
+            return None
+        palm, fingers = clearance
+        return {"position": [round(float(v), 4) for v in target.position], "palm_rise_m": round(palm, 4),
+                "finger_rise_m": round(fingers, 4),
+                "blocked": palm > self.config.max_palm_rise_m or fingers > self.config.max_finger_rise_m}
+
+    def _avoided_pixels(self, avoid: Sequence[np.ndarray], pose: Pose, rgb: np.ndarray,
+                        robot) -> list[tuple[float, float]]:
+        """Where the refused places (base frame) are in a frame taken at ``pose``."""
+        camera = getattr(getattr(robot, "config", None), "camera", None)
+        if camera is None or not avoid:
+            return []
+        height, width = rgb.shape[:2]
+        inverse = _quat_conj(np.asarray(pose.orientation))
+        pixels = []
+        for place in avoid:
+            x, y, depth = project(rotate_vector(inverse, place - np.asarray(pose.position)), camera, width, height)
+            if depth > 0:
+                pixels.append((x, y))
+        return pixels
+
     # -- servoing ------------------------------------------------------------------------
 
-    def servo(self, context: StepContext, model: GraspModel) -> dict:
+    def servo(self, context: StepContext, model: GraspModel, avoid: Sequence[np.ndarray] = ()) -> dict:
         """Servo over the object; a summary dict with ``status`` converged / lost / timeout /
         cancelled, the iterations and the final errors.
 
@@ -434,11 +510,19 @@ class SmartGraspController(Controller):
             rgb = frame.rgb
             height, width = rgb.shape[:2]
             reading, q_map, angle_map = read_frame(model.model, rgb, near)
+            avoided = self._avoided_pixels(avoid, frame.ee_pose, rgb, robot)
+            if near is not None and _near_any((reading.x, reading.y), avoided, c.avoid_radius_px):
+                near, plan, planned_near_centre = None, None, False  # drifted onto a refused place: look again
             turned = turned_about_approach(origin, state.ee_pose.orientation)
             wrist = state.joint_positions[WRIST_JOINT]
             if near is None and reading.q >= c.min_quality:
                 # the first sight: of several look-alikes, the one that reads as the object
-                x, y, candidates = find_object(model.model, rgb, q_map, c.min_quality)
+                found = find_object(model.model, rgb, q_map, c.min_quality, avoid=avoided,
+                                    avoid_radius=c.avoid_radius_px)
+                if found is None:
+                    return {"status": "lost", "iterations": iterations, "q": reading.q,
+                            "error": "nothing in view reads as the object but the places refused"}
+                x, y, candidates = found
                 reading, q_map, angle_map = read_frame(model.model, rgb, (x, y))
                 plan = plan_turn(candidates, wrist, turned, c.wrist_margin)
             elif reading.q >= c.min_quality and (plan is None or (
