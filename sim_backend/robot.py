@@ -219,6 +219,25 @@ def validate_finite(values: Sequence[float], what: str, length: int | None = Non
     return out
 
 
+MAX_TWIST_DURATION = 2.0
+"""Longest a twist command (:meth:`Robot.set_ee_velocity`) may last unless renewed, seconds."""
+
+
+def validate_twist(linear: Sequence[float], angular_z: float, frame: str,
+                   duration: float) -> tuple[np.ndarray, float, float]:
+    """The arguments of :meth:`Robot.set_ee_velocity` checked (finite, a known frame, a duration
+    in (0, :data:`MAX_TWIST_DURATION`]): ``(linear, angular_z, duration)``; else
+    :class:`MotionRefused` saying what to fix."""
+    linear_v = np.array(validate_finite(linear, "linear velocity", 3))
+    (angular_z,) = validate_finite([angular_z], "angular velocity")
+    (duration,) = validate_finite([duration], "duration")
+    if frame not in ("base", "tool"):
+        raise MotionRefused(f"frame must be 'base' or 'tool', got {frame!r}")
+    if not 0 < duration <= MAX_TWIST_DURATION:
+        raise MotionRefused(f"duration must be in (0, {MAX_TWIST_DURATION:g}] seconds, got {duration}")
+    return linear_v, angular_z, duration
+
+
 def scaled_to_unit_length(values: Sequence[float]) -> tuple[tuple[float, ...], float]:
     """``values`` (finite) divided by their length, and the length (``inf`` beyond the largest
     float); exact for huge and tiny components alike, where squaring them would overflow or

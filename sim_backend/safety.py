@@ -43,12 +43,12 @@ from sim_backend.robot import (
     RobotState,
     normalize_quaternion,
     validate_finite,
+    validate_twist,
 )
 
 T = TypeVar("T")
 
 MAX_GRIPPER_WIDTH = 0.08  # metres, both fingers
-MAX_TWIST_DURATION = 2.0  # seconds a twist command may last unless renewed
 
 
 class EStopEngaged(RobotBusy):
@@ -230,13 +230,7 @@ class SafeRobot(Robot):
 
     def set_ee_velocity(self, linear: Sequence[float], angular_z: float = 0.0, frame: str = "base",
                         duration: float = 0.2) -> None:
-        linear_v = np.array(validate_finite(linear, "linear velocity", 3))
-        (angular_z,) = validate_finite([angular_z], "angular velocity")
-        (duration,) = validate_finite([duration], "duration")
-        if frame not in ("base", "tool"):
-            raise MotionRefused(f"frame must be 'base' or 'tool', got {frame!r}")
-        if not 0 < duration <= MAX_TWIST_DURATION:
-            raise MotionRefused(f"duration must be in (0, {MAX_TWIST_DURATION:g}] seconds, got {duration}")
+        linear_v, angular_z, duration = validate_twist(linear, angular_z, frame, duration)
         linear_v, angular_z = self._limited_twist(linear_v, angular_z, frame, duration)
         self._guarded(lambda: self.backend.set_ee_velocity(linear_v.tolist(), angular_z, frame, duration))
 

@@ -62,6 +62,7 @@ from sim_backend.robot import (
     RobotState,
     normalize_quaternion,
     validate_finite,
+    validate_twist,
 )
 from sim_backend.scene import ObjectInfo, Scene
 from sim_backend.trajectories import JointTrajectory, joint_trajectory, quaternion_angle, slerp
@@ -688,13 +689,7 @@ class SimPanda(Robot):
 
     def set_ee_velocity(self, linear: Sequence[float], angular_z: float = 0.0, frame: str = "base",
                         duration: float = 0.2) -> None:
-        lin = np.array(validate_finite(linear, "linear velocity", 3))
-        (wz,) = validate_finite([angular_z], "angular velocity")
-        (duration,) = validate_finite([duration], "duration")
-        if frame not in ("base", "tool"):
-            raise MotionRefused(f"frame must be 'base' or 'tool', got {frame!r}")
-        if not 0 < duration <= 2.0:
-            raise MotionRefused(f"duration must be in (0, 2] seconds, got {duration}")
+        lin, wz, duration = validate_twist(linear, angular_z, frame, duration)
         if np.linalg.norm(lin) > self.config.max_linear_speed + 1e-9:
             raise MotionRefused(f"linear speed {np.linalg.norm(lin):.3f} m/s exceeds the limit of "
                                 f"{self.config.max_linear_speed} m/s")

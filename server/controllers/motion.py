@@ -4,8 +4,16 @@ perform the step's gripper action."""
 from __future__ import annotations
 
 from sim_backend.robot import MotionRefused, MotionResult, MotionStatus, RobotError
+from sim_backend.safety import EStopEngaged
 
 from server.controllers.base import Controller, Outcome, StepContext, StepResult
+
+
+def error_outcome(context: StepContext, error: RobotError) -> Outcome:
+    """What a robot error ends a step as: cancelled when the run was being stopped or the
+    e-stop refused the command (the error is the stop reaching a command on its way), else
+    failed."""
+    return Outcome.CANCELLED if context.cancel.is_set() or isinstance(error, EStopEngaged) else Outcome.FAILED
 
 
 def finish_step(context: StepContext, controller: str, motion: MotionResult) -> StepResult:
@@ -48,7 +56,7 @@ class _RecordedPoseController(Controller):
         except MotionRefused as exc:
             return StepResult(Outcome.REFUSED, self.name, 0.0, error=str(exc))
         except RobotError as exc:
-            return StepResult(Outcome.FAILED, self.name, 0.0, error=str(exc))
+            return StepResult(error_outcome(context, exc), self.name, 0.0, error=str(exc))
         return finish_step(context, self.name, motion)
 
 

@@ -46,7 +46,7 @@ import torch
 from sim_backend.robot import MotionRefused, MotionStatus, Pose, RobotError
 
 from server.controllers.base import Controller, Outcome, StepContext, StepResult
-from server.controllers.motion import CartesianController, finish_step
+from server.controllers.motion import CartesianController, error_outcome, finish_step
 from server.controllers.depth import approach_clearance, project
 from workers.dataset import rotated_windows
 from workers.graspnet import CROP, PHI_LIMIT, GraspNet, cell_to_pixel, decode_angle, frame_to_tensor
@@ -404,7 +404,7 @@ class SmartGraspController(Controller):
             return StepResult(Outcome.REFUSED, self.name, 0.0, error=str(exc))
         except RobotError as exc:
             robot.stop()
-            return StepResult(Outcome.FAILED, self.name, 0.0, error=str(exc))
+            return StepResult(error_outcome(context, exc), self.name, 0.0, error=str(exc))
 
     def _grasp(self, context: StepContext, model: GraspModel, hover: Pose) -> StepResult:
         robot, step = context.robot, context.step

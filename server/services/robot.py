@@ -245,6 +245,8 @@ class RobotService:
         too). Takes no lock a running motion or a waiting request could hold."""
         record = self._current
         running = record if record is not None and not record.done else None
+        for listener in list(self._halt_listeners):  # closed loops end before the latch refuses them
+            listener()
         self.robot.estop()
         log.warning("emergency stop engaged")
         self.stop()

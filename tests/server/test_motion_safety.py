@@ -298,3 +298,18 @@ def test_a_client_that_drops_mid_jog_stops_the_arm(realtime_server):
     assert moving()
     api.post("/api/robot/stop")
     api.close()
+
+
+def test_a_step_whose_command_meets_the_estop_ends_cancelled_not_failed():
+    """A controller's command may reach the latch a moment before its loop hears of the stop."""
+    from types import SimpleNamespace
+
+    from server.controllers.base import Outcome
+    from server.controllers.motion import error_outcome
+    from sim_backend.robot import RobotError
+
+    running, stopping = SimpleNamespace(cancel=threading.Event()), SimpleNamespace(cancel=threading.Event())
+    stopping.cancel.set()
+    assert error_outcome(running, EStopEngaged()) is Outcome.CANCELLED
+    assert error_outcome(stopping, RobotError("the camera renderer closed its pipe")) is Outcome.CANCELLED
+    assert error_outcome(running, RobotError("the camera renderer closed its pipe")) is Outcome.FAILED
