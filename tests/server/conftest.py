@@ -28,6 +28,19 @@ def robot():
 
 
 @pytest.fixture(scope="module")
+def lockstep_sim():
+    """A simulated Panda of the module's own, empty scene, in lockstep: simulated time passes only
+    while the test waits on the robot, so what a test measures in simulated seconds does not
+    depend on how busy this machine is."""
+    sim = SimPanda(SimPandaConfig(realtime=False, lockstep=True, scene_preset="empty"))
+    sim.connect()
+    try:
+        yield sim
+    finally:
+        sim.disconnect()
+
+
+@pytest.fixture(scope="module")
 def test_settings(tmp_path_factory) -> Settings:
     """Auto-train is off: recording a pick step here must not start a training (the tests of
     auto-train turn it on for their own app)."""

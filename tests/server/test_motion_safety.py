@@ -19,22 +19,14 @@ from server.services.robot import RobotService
 from sim_backend.kinematics import READY_POSE, Workspace
 from sim_backend.robot import MotionRefused, Pose
 from sim_backend.safety import EStopEngaged, SafeRobot, SafetyLimits
-from sim_backend.sim_panda import SimPanda, SimPandaConfig
 
 READY_XYZ = np.array([0.307, 0.0, 0.485])  # the end effector at READY_POSE
 DOWN = (1.0, 0.0, 0.0, 0.0)
 
 
 @pytest.fixture(scope="module")
-def sim():
-    # Lockstep: simulated time passes only while the test waits on the robot, so that what the
-    # test measures in simulated seconds does not depend on how busy this machine is.
-    robot = SimPanda(SimPandaConfig(realtime=False, lockstep=True, scene_preset="empty"))
-    robot.connect()
-    try:
-        yield robot
-    finally:
-        robot.disconnect()
+def sim(lockstep_sim):
+    return lockstep_sim
 
 
 @pytest.fixture

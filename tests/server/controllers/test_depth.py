@@ -13,19 +13,14 @@ from server.bench.grasp import DEFAULT_OBJECTS
 from server.controllers.depth import approach_clearance, lift, project
 from server.controllers.smart_grasp import ServoConfig
 from sim_backend.robot import Pose
-from sim_backend.sim_panda import SimPanda, SimPandaConfig, top_down_orientation
+from sim_backend.sim_panda import top_down_orientation
 
 HOVER_HEIGHT = 0.25  # how far above its grasp point `cobot bench grasp` demonstrates the hover
 
 
 @pytest.fixture(scope="module")
-def sim():
-    robot = SimPanda(SimPandaConfig(realtime=False, lockstep=True, scene_preset="empty"))
-    robot.connect()
-    try:
-        yield robot
-    finally:
-        robot.disconnect()
+def sim(lockstep_sim):
+    return lockstep_sim
 
 
 def hover_over(sim, name: str, at=(0.5, 0.05)) -> tuple[float, np.ndarray]:
