@@ -22,6 +22,7 @@ def test_events_stream_robot_state_at_ten_hertz_or_more(client, ready_robot):
 
 
 def test_events_show_the_robot_moving(client, ready_robot):
+    start_z = client.get("/api/robot/state").json()["ee_pose"]["position"][2]
     with client.websocket_connect("/api/events") as ws:
         client.post("/api/robot/jog", json={"dz": -0.08, "wait": False})
         deadline = time.monotonic() + 10
@@ -30,7 +31,9 @@ def test_events_show_the_robot_moving(client, ready_robot):
             message = ws.receive_json()
             if message["type"] == "robot_state":
                 zs.append(message["data"]["ee_pose"]["position"][2])
-        assert max(zs) - min(zs) > 0.05
+        # the simulation runs faster than real time: the jog may be half done by the first state
+        # the socket sends, so the start is read before it
+        assert start_z - min(zs) > 0.05
 
 
 def test_published_events_reach_every_subscriber(client, app):
