@@ -77,8 +77,8 @@ def worker(args: argparse.Namespace) -> int:
 
     from server.core.config import Settings
     from server.db.migrate import upgrade
+    from server.services.training_process import RunReaper, training_queue
     from workers.consumer import TrainingConsumer
-    from workers.queue import TrainingQueue
 
     try:
         settings = Settings()
@@ -87,12 +87,13 @@ def worker(args: argparse.Namespace) -> int:
         return 2
     configure_logging(args.log_level)
     upgrade(settings.database_url)
-    queue = TrainingQueue.from_settings(settings)
+    queue = training_queue(settings)
     workers = args.workers or settings.training_workers
     log.info("training worker on the %s queue %r with %d worker(s)",
              "Redis" if settings.redis_url else "SQLite", settings.queue_name, workers)
     try:
-        TrainingConsumer(queue, workers=workers).run()
+        reaper = RunReaper(settings.database_url, settings.training_stale_after_s)
+        TrainingConsumer(queue, reaper, workers=workers, reap_every_s=reaper.every_s).run()
     finally:
         queue.close()
     return 0

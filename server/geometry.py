@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-from sim_backend.robot import scaled_to_unit_length
+from sim_backend.robot import Pose, scaled_to_unit_length
 
 Quaternion = tuple[float, float, float, float]
 
@@ -49,3 +49,33 @@ def roll_pitch_yaw(q: Sequence[float]) -> tuple[float, float, float]:
         roll = 0.0
         yaw = math.atan2(-m[0, 1], m[1, 1])
     return roll, pitch, yaw
+
+
+def quaternion_conjugate(q: Sequence[float]) -> Quaternion:
+    """The inverse rotation of a unit quaternion."""
+    return (-q[0], -q[1], -q[2], q[3])
+
+
+def rotate_vector(q: Sequence[float], v: Sequence[float]) -> np.ndarray:
+    """``v`` rotated by the unit quaternion ``q`` (``q v q*``)."""
+    return np.asarray(quaternion_multiply(quaternion_multiply(q, (*v, 0.0)), quaternion_conjugate(q))[:3])
+
+
+def turned_about_approach(reference: Sequence[float], now: Sequence[float]) -> float:
+    """How far the end effector at orientation ``now`` is turned about its approach (z) axis from
+    ``reference``, rad in (-pi, pi] (right-handed about the approach axis)."""
+    x_ref, x_now = rotate_vector(reference, (1.0, 0.0, 0.0)), rotate_vector(now, (1.0, 0.0, 0.0))
+    z_now = rotate_vector(now, (0.0, 0.0, 1.0))
+    return math.atan2(float(np.dot(np.cross(x_ref, x_now), z_now)), float(np.dot(x_ref, x_now)))
+
+
+def relative_target(hover: Pose, target: Pose, now: Pose) -> Pose:
+    """The demonstrated motion ``hover -> target``, expressed in the hover pose's end-effector
+    frame, applied to the end effector at ``now`` (poses in the base frame)."""
+    q_hover, q_now = np.asarray(hover.orientation), np.asarray(now.orientation)
+    offset = rotate_vector(quaternion_conjugate(q_hover), np.subtract(target.position, hover.position))
+    turn = quaternion_multiply(quaternion_conjugate(q_hover), np.asarray(target.orientation))
+    position = np.asarray(now.position) + rotate_vector(q_now, offset)
+    orientation = np.asarray(quaternion_multiply(q_now, turn))
+    orientation /= np.linalg.norm(orientation)
+    return Pose(tuple(float(v) for v in position), tuple(float(v) for v in orientation))

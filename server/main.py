@@ -31,17 +31,19 @@ from server.errors import install_exception_handlers
 from server.schemas import RobotStateOut
 from server.services.events import EventBus, publish_robot_state
 from server.services.frames import ThumbnailCache
-from server.services.learning import GraspModels, TrainingService
+from server.services.learning import GraspModels
+from server.services import training_runs
+from server.services.training import TrainingService
 from server.controllers import GraspModel, default_registry
 from server.services.replay import ReplayEngine
 from server.services.replays import ReplayService
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
 from server.services.training_events import publish_training_progress
+from server.services.training_process import RunReaper, training_queue
 from server.services.viewer import Viewer
 from sim_backend.robot import Robot
 from workers.consumer import TrainingConsumer
-from workers.queue import TrainingQueue
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +76,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         log.info("opening the database (migrating to the latest schema)")
         database = await anyio.to_thread.run_sync(Database.open, settings.database_url)
         app.state.database = database
-        queue = TrainingQueue.from_settings(settings)
+        queue = training_queue(settings)
         app.state.training_queue = queue
         app.state.training = TrainingService(database, queue, app.state.events, settings.auto_train)
         log.info("connecting the robot")
@@ -83,7 +85,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         app.state.robot_service = service
         app.state.scene_service = SceneService(active)
         engine = ReplayEngine(service, app.state.controllers, events=app.state.events,
-                              defaults=settings.default_controllers)
+                              defaults=settings.default_controllers, has_model=has_model)
         app.state.replay_service = ReplayService(database, engine)
         warm_up = _warm_up_renderer(active) if owned else None
         viewer = None
@@ -102,7 +104,9 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         consumer = None
         try:
             if settings.embedded_worker:
-                consumer = TrainingConsumer(queue, workers=settings.training_workers, embedded=True)
+                reaper = RunReaper(settings.database_url, settings.training_stale_after_s)
+                consumer = TrainingConsumer(queue, reaper, workers=settings.training_workers, embedded=True,
+                                            reap_every_s=reaper.every_s)
                 await anyio.to_thread.run_sync(consumer.start)
             yield
         finally:
@@ -140,6 +144,11 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         with database.read_session() as session:
             loaded = app.state.grasp_models.latest(session, step_id)
         return None if loaded is None else GraspModel(loaded.model, loaded.run_id, loaded.iteration)
+
+    def has_model(kind: str, step_id: int) -> bool:
+        """Whether the step has a checkpoint of ``kind``, for the controllers' declared needs."""
+        with app.state.database.read_session() as session:
+            return training_runs.latest_checkpoint(session, step_id, kind) is not None
 
     app.state.controllers = default_registry(latest_model)
     unknown = set(settings.default_controllers.values()) - set(app.state.controllers.names())

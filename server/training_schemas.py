@@ -8,19 +8,28 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from server.db.models import TrainingRun
 from server.schemas import UtcDatetime
-from workers.training import TrainingConfig
 
 
 class TrainRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    config: TrainingConfig | None = Field(None, description="hyper-parameters and network sizes "
-                                          "to override (default: seed 001, section 5.3)")
+    kind: str = Field("graspnet", min_length=1, max_length=32,
+                      description="what to train (GET /api/training-kinds lists them): graspnet is "
+                      "the Smart grasp controller's network")
+    config: dict[str, Any] | None = Field(None, description="hyper-parameters and network sizes of the "
+                                          "kind to override (graspnet's defaults: seed 001, section 5.3)")
+
+
+class TrainingKindOut(BaseModel):
+    name: str
+    description: str
+    config_schema: dict[str, Any] = Field(description="JSON schema of the kind's config, with its defaults")
 
 
 class TrainingRunOut(BaseModel):
     id: int
     step_id: int
+    kind: str
     status: str
     iteration: int
     total_iterations: int
@@ -38,7 +47,7 @@ class TrainingRunOut(BaseModel):
 
     @classmethod
     def from_row(cls, run: TrainingRun) -> "TrainingRunOut":
-        return cls(id=run.id, step_id=run.step_id, status=run.status, iteration=run.iteration,
+        return cls(id=run.id, step_id=run.step_id, kind=run.kind, status=run.status, iteration=run.iteration,
                    total_iterations=run.total_iterations,
                    progress=run.iteration / run.total_iterations if run.total_iterations else 0.0,
                    loss_curve=list(run.loss_curve or []), metrics=run.metrics,

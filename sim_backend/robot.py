@@ -119,6 +119,10 @@ class GripperResult(MotionResult):
     holding_object: str | None = None
 
 
+TOOLS = ("parallel_gripper",)
+"""The tools a robot may carry on its flange (:attr:`Robot.tool`)."""
+
+
 class Robot(abc.ABC):
     """A collaborative arm with a parallel gripper and a wrist camera.
 
@@ -199,6 +203,19 @@ class Robot(abc.ABC):
     @abc.abstractmethod
     def capture_frame(self, include_depth: bool = True) -> CameraFrame:
         """Render or grab one wrist-camera frame (RGB, and depth unless not wanted)."""
+
+    @property
+    def capabilities(self) -> frozenset[str]:
+        """What this robot can sense, by name: ``"wrist_camera"`` (colour frames from
+        :meth:`capture_frame`) and ``"wrist_depth"`` (depth with them). Controllers declare what
+        they need, and a replay is refused before it starts when the robot lacks it. A backend
+        without a camera, or without depth, overrides this."""
+        return frozenset({"wrist_camera", "wrist_depth"})
+
+    @property
+    def tool(self) -> str:
+        """The tool on the flange, one of :data:`TOOLS`."""
+        return "parallel_gripper"
 
     # -- convenience -----------------------------------------------------------------------
     def __enter__(self) -> "Robot":

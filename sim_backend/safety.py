@@ -111,6 +111,14 @@ class SafeRobot(Robot):
             raise AttributeError(name)
         return getattr(self.backend, name)
 
+    @property
+    def capabilities(self) -> frozenset[str]:
+        return self.backend.capabilities
+
+    @property
+    def tool(self) -> str:
+        return self.backend.tool
+
     # -- emergency stop ----------------------------------------------------------------------
     @property
     def estop_engaged(self) -> bool:

@@ -105,7 +105,7 @@ def wait_for_run():
     ``done(run)``; AssertionError saying where it stands if that takes longer."""
     import time
 
-    from workers import runs
+    from server.services import training_runs as runs
 
     def wait(database, run_id: int, done, timeout: float = 120.0):
         deadline = time.monotonic() + timeout

@@ -1,34 +1,44 @@
 """A Huey consumer for the training queue, plus a reaper that re-queues runs whose worker died.
 
+What the reaper looks for is the ``reap`` callable the composition root hands in
+(``server.services.training_process.RunReaper``): given the run ids that tasks waiting on the
+queue stand for, it returns the runs to put on the queue again.
+
 Usage::
 
-    TrainingConsumer(queue, workers=2).run()            # cobot worker: blocks, handles signals
-    consumer = TrainingConsumer(queue, embedded=True)   # cobot serve: in the app's lifespan
+    TrainingConsumer(queue, reap, workers=2).run()            # cobot worker: blocks, handles signals
+    consumer = TrainingConsumer(queue, reap, embedded=True)   # cobot serve: in the app's lifespan
     consumer.start(); ...; consumer.stop()
 
-Consumer threads only wait: each training runs in a child process (``workers.process``).
+Consumer threads only wait: each training runs in a child process (the queue's ``run_task``).
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
+from typing import Callable
 
 from huey.consumer import Consumer
 from redis.exceptions import RedisError
 
-from server.db.database import Database
-from server.db.engine import database_unavailable
 from workers.queue import TrainingQueue
-from workers.runs import requeue_lost_runs, requeue_stale_runs
 
 log = logging.getLogger(__name__)
 
 QUEUE_OUTAGE_LOG_EVERY_S = 60.0
 """While Redis is unreachable, Huey's consumer threads say so once a minute (each would log a
 traceback several times a second)."""
+
+
+Reap = Callable[[set[int]], list[int]]
+"""``reap(pending_run_ids) -> run ids to enqueue again``."""
+
+
+class ServiceUnavailable(Exception):
+    """Raised by a ``reap`` callable when a service it needs (the database) is away for a while:
+    logged once as a warning, and the next round tries again."""
 
 
 class _QueueOutageLog(logging.Filter):
@@ -80,8 +90,12 @@ class _Consumer(Consumer):
 
 
 class TrainingConsumer:
-    def __init__(self, queue: TrainingQueue, workers: int = 1, embedded: bool = False) -> None:
+    def __init__(self, queue: TrainingQueue, reap: Reap, workers: int = 1, embedded: bool = False,
+                 reap_every_s: float = 15.0) -> None:
+        """``reap_every_s``: seconds between two rounds of the reaper (at least half a second)."""
         self.queue = queue
+        self._reap = reap
+        self.reap_every_s = max(0.5, reap_every_s)
         options = dict(workers=workers, worker_type="thread", periodic=False, initial_delay=0.1,
                        backoff=1.15, max_delay=1.0)
         self.consumer = _Consumer(queue.huey, **options)
@@ -89,47 +103,23 @@ class TrainingConsumer:
         self.consumer.stopping = queue.stopping
         self._reaping = threading.Event()
         self._reaper = threading.Thread(target=self._reap_periodically, name="training-reaper", daemon=True)
-        self._stale_grace_until = 0.0
-        """Until then (``time.monotonic()``; ``inf`` while the database is unavailable to this
-        reaper) no running run is taken for dead because of its heartbeat's age."""
         _quiet_queue_outages()
 
     def reap(self) -> list[int]:
-        """Re-queue (in the database and on the queue) the runs whose heartbeat is stale, and the
-        queued runs whose task a worker took but never started.
-
-        After the database was unavailable (PostgreSQL restarting), every heartbeat is as old as
-        the outage: for one stale time from the first round that reaches it again, runs are not
-        re-queued as stale, which leaves live workers the time to write theirs (else a restart
-        longer than the stale time would stop every training and resume it from its last
-        checkpoint). A worker that died meanwhile is re-queued after that."""
+        """Put the runs ``reap`` finds (stale heartbeats, tasks taken but never started) on the
+        queue again; their ids."""
         pending = self.queue.pending_run_ids()  # before the rows: a task taken meanwhile counts as pending
-        database = Database(self.queue.database_url)
-        try:
-            with database.session() as session:
-                in_grace = time.monotonic() < self._stale_grace_until
-                ids = [] if in_grace else requeue_stale_runs(session, self.queue.stale_after_s)
-                ids += requeue_lost_runs(session, pending | set(ids), self.queue.stale_after_s)
-        except Exception as exc:
-            if database_unavailable(exc):
-                self._stale_grace_until = math.inf
-            raise
-        finally:
-            database.dispose()
-        if self._stale_grace_until == math.inf:
-            self._stale_grace_until = time.monotonic() + self.queue.stale_after_s
-            log.info("the database is back: runs are not re-queued as stale for %.1f s, while their "
-                     "workers write their heartbeats again", self.queue.stale_after_s)
+        ids = self._reap(pending)
         for run_id in ids:
             self.queue.enqueue(run_id)
         return ids
 
     def _reap_periodically(self) -> None:
-        """Reap every half stale time. While the database or the queue is unavailable (a restart
+        """Reap every ``reap_every_s``. While the database or the queue is unavailable (a restart
         of PostgreSQL or Redis) the rounds fail, said once per outage in the log; the first round
         after it re-queues whatever the outage cost: runs whose heartbeats went stale, and runs
         queued meanwhile that never reached the queue, or whose tasks a restarted Redis lost."""
-        interval = max(0.5, self.queue.stale_after_s / 2)
+        interval = self.reap_every_s
         failing_since = None
         while True:
             try:
@@ -137,7 +127,7 @@ class TrainingConsumer:
             except Exception as exc:  # noqa: BLE001 - the database and queue may be back next round
                 if failing_since is None:
                     failing_since = time.monotonic()
-                    if database_unavailable(exc) or isinstance(exc, RedisError):
+                    if isinstance(exc, ServiceUnavailable | RedisError):
                         log.warning("could not look for stale or lost training runs (%s: %s); "
                                     "trying again every %.1f s", type(exc).__name__,
                                     str(exc).strip().splitlines()[0] if str(exc).strip() else "", interval)

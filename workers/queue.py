@@ -2,31 +2,38 @@
 the settings: a ``SqliteHuey`` in the data dir (the embedded default), or a ``RedisHuey`` when a
 Redis URL is configured (workers on other machines). Nothing is opened at import.
 
+The queue carries run ids and knows nothing of what a run is: what a task does with its id is the
+``run_task`` callable the composition root hands in (``server.services.training_process``: train
+the run in a child process).
+
 Usage::
 
-    queue = TrainingQueue.from_settings(settings)   # producer and consumer alike
-    queue.enqueue(run_id)                           # some consumer trains it
-    TrainingConsumer(queue, workers=2).run()        # see workers.consumer
+    queue = TrainingQueue(create_huey(settings), run_task)   # producer and consumer alike
+    queue.enqueue(run_id)                                    # some consumer runs run_task(run_id, ...)
+    TrainingConsumer(queue, reap, workers=2).run()           # see workers.consumer
 """
 
 from __future__ import annotations
 
 import threading
 from pathlib import Path
-from typing import Protocol
+from typing import Callable, Protocol
 
 from huey import Huey, RedisHuey, SqliteHuey
 
-from workers import tasks
+RELEASED = "released"
+"""What ``run_task`` returns when it gave its run back because the consumer is stopping: the
+task is put on the queue again, for another consumer."""
+
+RunTask = Callable[[int, threading.Event], str]
+"""``run_task(run_id, stopping) -> outcome``: execute the run; give it back (and return
+:data:`RELEASED`) once ``stopping`` is set."""
 
 
 class QueueSettings(Protocol):
     data_dir: Path
-    database_url: str
     redis_url: str | None
     queue_name: str
-    training_stale_after_s: float
-    training_nice: int
 
 
 def create_huey(settings: QueueSettings) -> Huey:
@@ -39,23 +46,21 @@ def create_huey(settings: QueueSettings) -> Huey:
 
 
 class TrainingQueue:
-    """A Huey instance with the training tasks registered on it, and what they need to run: the
-    database URL (workers need nothing else) and the heartbeat age after which a run is stale."""
+    """A Huey instance with the one task registered on it: ``train_step(run_id)``, a thin wrapper
+    around ``run_task``."""
 
-    def __init__(self, huey: Huey, database_url: str, stale_after_s: float, nice: int = 0) -> None:
+    def __init__(self, huey: Huey, run_task: RunTask) -> None:
         self.huey = huey
-        self.database_url = database_url
-        self.stale_after_s = stale_after_s
-        self.nice = nice
-        """Niceness added to each training process (it yields the CPU to the robot and the UI)."""
+        self.run_task = run_task
         self.stopping = threading.Event()
-        """Set when this process's consumer shuts down: running trainings give their runs back."""
-        self.train_step = tasks.register(self)
+        """Set when this process's consumer shuts down: running tasks give their runs back."""
 
-    @classmethod
-    def from_settings(cls, settings: QueueSettings) -> "TrainingQueue":
-        return cls(create_huey(settings), settings.database_url, settings.training_stale_after_s,
-                   settings.training_nice)
+        @huey.task(name="train_step")
+        def train_step(run_id: int) -> None:
+            if self.run_task(run_id, self.stopping) == RELEASED:  # another consumer takes it on
+                self.enqueue(run_id)
+
+        self.train_step = train_step
 
     def enqueue(self, run_id: int) -> None:
         self.train_step(run_id)

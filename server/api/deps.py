@@ -12,6 +12,7 @@ from server.db.database import Database
 from server.errors import MAX_ID
 from server.services.robot import RobotService
 from server.services.scene import SceneService
+from server.services.training import TrainingService
 
 
 def get_settings(request: Request) -> Settings:
@@ -30,6 +31,10 @@ def get_session(request: Request) -> Iterator[Session]:
 
 def get_replay_service(request: Request):
     return request.app.state.replay_service
+
+
+def get_training_service(request: Request) -> TrainingService:
+    return request.app.state.training
 
 
 def get_read_session(request: Request) -> Iterator[Session]:
@@ -58,6 +63,7 @@ SessionDep = Annotated[Session, Depends(get_session)]
 ReadSessionDep = Annotated[Session, Depends(get_read_session)]
 RobotServiceDep = Annotated[RobotService, Depends(get_robot_service)]
 SceneServiceDep = Annotated[SceneService, Depends(get_scene_service)]
+TrainingDep = Annotated[TrainingService, Depends(get_training_service)]
 WaitQuery = Annotated[bool | None, Depends(wait_query)]
 # Paging and id filters of list endpoints, bounded like row ids (larger ones cannot bind).
 OffsetQuery = Annotated[int, Query(ge=0, le=MAX_ID, description="items to skip")]

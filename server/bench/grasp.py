@@ -36,7 +36,7 @@ from tqdm import tqdm
 
 from server.bench.common import machine_description, write_json
 from server.controllers import DEFAULT_CONTROLLERS, GraspModel, default_registry
-from server.controllers.smart_grasp import rotate_vector
+from server.geometry import rotate_vector
 from server.db.database import Database
 from server.services import demonstrations as store
 from server.services.learning import GraspModels
@@ -45,7 +45,7 @@ from server.services.replays import ReplayService
 from server.services.robot import RobotService
 from sim_backend.robot import Pose
 from sim_backend.sim_panda import SimPanda, SimPandaConfig, top_down_orientation
-from workers import runs
+from server.services import training_runs as runs
 
 DEFAULT_OBJECTS = ("mug", "duck", "teddy", "jenga", "blob_purple", "blob_mauve", "blob_green")
 DEMONSTRATED_AT = (0.5, 0.0)

@@ -9,14 +9,18 @@ from server.controllers.base import (
     ACTIONS,
     Controller,
     ControllerRegistry,
+    HasModel,
+    Needs,
     Outcome,
     StepContext,
     StepResult,
     StepTarget,
     UnknownController,
+    unmet_needs,
 )
+from server.controllers.grasp_servo import ServoConfig
 from server.controllers.motion import CartesianController, JointController
-from server.controllers.smart_grasp import GraspModel, ModelSource, ServoConfig, SmartGraspController
+from server.controllers.smart_grasp import GraspModel, ModelSource, SmartGraspController
 
 # Which controller runs a step when neither the run nor the step says otherwise.
 DEFAULT_CONTROLLERS = {"move": "joint", "pick": "smart_grasp", "place": "cartesian"}
@@ -50,7 +54,9 @@ __all__ = [
     "ControllerRegistry",
     "DEFAULT_CONTROLLERS",
     "GraspModel",
+    "HasModel",
     "JointController",
+    "Needs",
     "ModelSource",
     "ServoConfig",
     "SmartGraspController",
@@ -61,4 +67,5 @@ __all__ = [
     "UnknownController",
     "choose_controller",
     "default_registry",
+    "unmet_needs",
 ]

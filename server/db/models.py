@@ -158,7 +158,8 @@ ACTIVE_RUN_STATUSES = ("queued", "running")
 
 
 class TrainingRun(Base):
-    """Training of one pick step's GraspNet. The row is the truth about the run: a worker claims
+    """Training of one step's model of a kind (``graspnet``: a pick step's GraspNet; see
+    :mod:`server.services.training_kinds`). The row is the truth about the run: a worker claims
     it, writes progress, a heartbeat and checkpoints to it, and stops when it is cancelled here."""
 
     __tablename__ = "training_runs"
@@ -169,6 +170,8 @@ class TrainingRun(Base):
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     step_id: Mapped[int] = mapped_column(ForeignKey("steps.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[str] = mapped_column(String(32), default="graspnet", server_default="graspnet")
+    """What is trained: a training kind's name (:func:`server.services.training_kinds.get_kind`)."""
     status: Mapped[str] = mapped_column(String(16), default="queued", index=True)
     config: Mapped[dict] = mapped_column(JSON)
     """The validated training configuration (hyper-parameters and network sizes)."""
@@ -178,7 +181,7 @@ class TrainingRun(Base):
     """Loss of iterations 1, 2, ... up to ``iteration``."""
     metrics: Mapped[dict | None] = mapped_column(JSON, nullable=True)
     checkpoint: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
-    """The latest GraspNet state_dict (``workers.graspnet.state_dict_to_bytes``)."""
+    """The latest model state_dict (for ``graspnet``: ``workers.graspnet.state_dict_to_bytes``)."""
     checkpoint_iteration: Mapped[int | None] = mapped_column(Integer, nullable=True)
     optimizer_state: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     worker_id: Mapped[str | None] = mapped_column(String(200), nullable=True)

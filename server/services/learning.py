@@ -1,15 +1,12 @@
-"""The learner as the server uses it: queue training runs (on request, or automatically when a
-pick step gets new training data), and show what a step's network has learned: its heat map on
-a frame, and samples of its training set (seed 001, Figure 4).
+"""The learner as the server uses it: show what a step's network has learned: its heat map on
+a frame, and samples of its training set (seed 001, Figure 4). Queueing training runs is
+:mod:`server.services.training`.
 
 Heat maps and previews are CPU work (tens to hundreds of milliseconds): call them from a thread
 (FastAPI runs ``def`` endpoints in its threadpool), never on the event loop.
 
 Usage::
 
-    training = TrainingService(database, queue, events, auto_train=True)
-    training.train(session, step_id, {"iterations": 200})   # on request: RunConflict if active
-    training.retrain(step_id)                                # new data: supersedes; never raises
     heat = step_heat_map(session, models, demo_id, step_id, "stored")
     png = frames.encode_png(render_heat_map(heat.frame, heat.q_map, heat.grasp))
 """
@@ -32,78 +29,15 @@ from server.db.models import Step, TrainingRun
 from server.errors import Conflict, InvalidRequest, NotFound, check_id
 from server.services import demonstrations as store
 from server.services import frames
-from server.services.events import EventBus
-from server.training_schemas import TrainingRunOut
-from workers import runs
+from server.services import training_runs as runs
+from server.services.training_kinds import check_trainable, load_training_data
 from workers.dataset import SampleGenerator, preview_grid
 from workers.graspnet import (CROP, GraspNet, Grasp, best_grasp, cell_to_pixel, heat_map, model_from_bytes,
                               prepare_for_inference)
-from workers.queue import TrainingQueue
-from workers.training import TrainingConfig
 
 log = logging.getLogger(__name__)
 
 HeatMapSource = Literal["live", "stored"]
-
-
-# -- queueing training runs ---------------------------------------------------------------------
-
-
-class TrainingService:
-    """Queues training runs: the row first (the truth about a run), then the task on the queue,
-    then ``training.queued`` on the event stream (``training.cancelled`` for runs it supersedes).
-    A queue that cannot be reached (Redis down) fails nothing: the run is queued in the database,
-    and a consumer's reaper puts its task on the queue once the queue is back."""
-
-    def __init__(self, database: Database, queue: TrainingQueue, events: EventBus, auto_train: bool) -> None:
-        self.database = database
-        self.queue = queue
-        self.events = events
-        self.auto_train = auto_train
-
-    def train(self, session: Session, step_id: int,
-              config: TrainingConfig | Mapping[str, Any] | None = None) -> TrainingRun:
-        """Queue a run on request. Raises as :func:`workers.runs.create_run` does (a step with an
-        active run is a :class:`~workers.runs.RunConflict`: the operator decides, not us)."""
-        run = runs.create_run(session, step_id, config)
-        self._enqueue(run)
-        return run
-
-    def retrain(self, step_id: int) -> TrainingRun | None:
-        """Queue a run because the pick step ``step_id`` has new training data (recorded, or an
-        example added), if auto-train is on. A run still active for the step is cancelled, as it
-        learns from out-of-date data; the new run takes its config. Never raises: the data is
-        stored whatever happens here, so a failure is logged and ``None`` returned."""
-        if not self.auto_train:
-            return None
-        try:
-            with self.database.session() as session:
-                run, superseded = runs.replace_run(session, step_id)
-                for run_id in superseded:
-                    log.info("training run %d of step %d superseded by run %d", run_id, step_id, run.id)
-                    self.events.publish("training.cancelled", {"id": run_id, "step_id": step_id,
-                                                               "superseded_by": run.id})
-                self._enqueue(run)
-            return run
-        except runs.RunRefused as exc:  # e.g. a pick recorded with no hover frame before it
-            log.info("not training step %d automatically: %s", step_id, exc)
-        except Exception:  # noqa: BLE001 - recording must not fail because of training
-            log.exception("could not queue a training run for step %d automatically; train it "
-                          "with POST /api/demonstrations/{id}/steps/%d/train", step_id, step_id)
-        return None
-
-    def _enqueue(self, run: TrainingRun) -> None:
-        try:
-            self.queue.enqueue(run.id)
-        except Exception as exc:  # noqa: BLE001 - e.g. Redis restarting: the run is queued all the same
-            # The row is the truth: the run stays queued, and once the queue is back a consumer's
-            # reaper finds a queued run that no task stands for and puts it on the queue
-            # (workers.runs.requeue_lost_runs, after COBOT_TRAINING_STALE_AFTER_S).
-            log.warning("training run %d is queued, but its task could not be put on the training "
-                        "queue (%s: %s): it goes on the queue once the queue is reachable again",
-                        run.id, type(exc).__name__, exc)
-        out = TrainingRunOut.from_row(run)
-        self.events.publish("training.queued", out.model_dump(mode="json", exclude={"loss_curve"}))
 
 
 # -- models loaded from stored weights ----------------------------------------------------------
@@ -131,7 +65,7 @@ class GraspModels:
         self._lock = threading.Lock()
 
     def latest(self, session: Session, step_id: int) -> LoadedModel | None:
-        """The model of the step's latest checkpoint (:func:`workers.runs.latest_weights`), or
+        """The model of the step's latest checkpoint (:func:`~server.services.training_runs.latest_weights`), or
         ``None`` if it has none. Call inside a transaction of ``session``."""
         reference = runs.latest_checkpoint(session, step_id)
         if reference is None:
@@ -222,8 +156,8 @@ def step_heat_map(session: Session, models: GraspModels, demonstration_id: int, 
 def _stored_frame(session: Session, step: Step, frame_id: int | None) -> tuple[int, bytes]:
     if frame_id is None:
         try:
-            frame_id = runs.check_trainable(session, step).frame_id
-        except runs.RunRefused as exc:
+            frame_id = check_trainable(session, step).frame_id
+        except InvalidRequest as exc:
             raise InvalidRequest(f"{exc}; or give frame_id= of another stored frame") from None
     check_id(frame_id, "frame")
     stored = frames.frame_png(session, frame_id)
@@ -284,10 +218,7 @@ def dataset_preview(session: Session, demonstration_id: int, step_id: int, n: in
     sample settings: :func:`workers.dataset.preview_grid`."""
     step = pick_step(session, demonstration_id, step_id)
     with session.begin():
-        try:
-            data = runs.load_training_data(session, step)
-        except runs.RunRefused as exc:
-            raise InvalidRequest(str(exc)) from None
+        data = load_training_data(session, step)
     try:
         generator = SampleGenerator(data.hover_frames, data.negative_frames)
     except ValueError as exc:  # e.g. a frame too small to crop negatives from

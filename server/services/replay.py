@@ -4,7 +4,9 @@ controllers, one step at a time, with pause / resume / stop, and reports every s
 A replay is one motion of the :class:`RobotService`, so nothing else moves the robot while it
 runs (a jog gets 409) and the e-stop halts it like any motion. The controller of each step is
 chosen when that step starts — per-run override > the step's own override (read fresh, so an
-edit during the run counts) > the default for its action.
+edit during the run counts) > the default for its action. Before a run starts, the declared needs
+of every step's controller (camera, depth, trained model, tool: ``Controller.needs``) are checked,
+and a run that could not finish for want of one is refused with a 409 naming it.
 """
 
 from __future__ import annotations
@@ -20,12 +22,14 @@ from typing import Callable
 from server.controllers import (
     DEFAULT_CONTROLLERS,
     ControllerRegistry,
+    HasModel,
     Outcome,
     StepContext,
     StepResult,
     StepTarget,
     UnknownController,
     choose_controller,
+    unmet_needs,
 )
 from server.errors import Conflict, InvalidRequest
 from server.services.events import EventBus
@@ -95,9 +99,11 @@ class ReplayEngine:
         step_override: Callable[[StepTarget], str | None] | None = None,
         on_update: Callable[[ReplayRun], None] | None = None,
         defaults: dict[str, str] | None = None,
+        has_model: HasModel | None = None,
     ) -> None:
         """``step_override`` reads a step's current controller override (from the database),
-        ``on_update`` persists a run after every change of its status or results."""
+        ``on_update`` persists a run after every change of its status or results, ``has_model``
+        says whether a step has a trained model of a kind (none without it)."""
         self.robot_service = robot_service
         self.registry = registry
         self.events = events
@@ -105,6 +111,7 @@ class ReplayEngine:
         self.on_update = on_update
         self.defaults = dict(defaults or DEFAULT_CONTROLLERS)
         """Controller per action when neither the run nor the step says otherwise."""
+        self.has_model: HasModel = has_model or (lambda kind, step_id: False)
         self._ids = itertools.count(1)
         self._lock = threading.Lock()
         self._active: ReplayRun | None = None
@@ -123,7 +130,8 @@ class ReplayEngine:
     # -- control ---------------------------------------------------------------------------
     def start(self, plan: ReplayPlan, run_id: int | None = None) -> ReplayRun:
         """Start ``plan`` in the background. Raises InvalidRequest (empty plan, unknown
-        controller, bad speed), RobotBusy or EStopEngaged (409)."""
+        controller, bad speed), Conflict (a step's controller lacks what it needs), RobotBusy or
+        EStopEngaged (409)."""
         if not plan.indices:
             raise InvalidRequest("nothing to replay: the demonstration has no steps in that range")
         if not 0 < plan.speed <= 1:
@@ -137,6 +145,9 @@ class ReplayEngine:
                 self.registry.get(name)
             except UnknownController as exc:
                 raise InvalidRequest(str(exc)) from None
+        problems = self.unmet_needs(plan)
+        if problems:
+            raise Conflict("the replay cannot start: " + "; ".join(problems))
         with self._lock:
             run = ReplayRun(run_id if run_id is not None else next(self._ids), plan)
             self._pause.clear()
@@ -145,6 +156,29 @@ class ReplayEngine:
             self.robot_service.run_motion("replay", lambda: self._execute(run), wait=False)
             self._active = run
         return run
+
+    def unmet_needs(self, plan: ReplayPlan) -> list[str]:
+        """For each step of ``plan`` whose controller lacks something it needs, a sentence saying
+        what (steps counted from 1, as the page lists them)."""
+        problems = []
+        for index in plan.indices:
+            step = self._current(plan.steps[index])
+            name = choose_controller(step, plan.overrides, self.defaults)
+            try:
+                controller = self.registry.get(name)
+            except UnknownController:
+                continue  # a step's own stale override: the step is refused when it comes, and says why
+            missing = unmet_needs(controller.needs, step, self.robot_service.robot, self.has_model)
+            if missing:
+                problems.append(f"step {index + 1} ({step.action}) with the {name} controller needs "
+                                + " and ".join(missing))
+        return problems
+
+    def _current(self, step: StepTarget) -> StepTarget:
+        """``step`` with its controller override as it is now (edited since the run started?)."""
+        if self.step_override is None:
+            return step
+        return StepTarget(**{**step.__dict__, "controller": self.step_override(step)})
 
     def pause(self) -> ReplayRun:
         run = self._require_active()
@@ -221,9 +255,7 @@ class ReplayEngine:
                 continue
             run.status, run.current_index = ReplayStatus.RUNNING, index
             self._update(run)
-            current = step
-            if self.step_override is not None:  # edited since the run started?
-                current = StepTarget(**{**step.__dict__, "controller": self.step_override(step)})
+            current = self._current(step)
             name = choose_controller(current, run.plan.overrides, self.defaults)
             try:
                 controller = self.registry.get(name)

@@ -21,7 +21,7 @@ from schemathesis.specs.openapi.checks import response_schema_conformance
 
 from server.core.config import Settings
 from server.main import create_app
-from workers import runs
+from server.services import training_runs as runs
 
 MAX_EXAMPLES = 15
 """Generated requests per operation (about 50 operations): keeps the test near a minute."""

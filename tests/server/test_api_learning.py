@@ -11,7 +11,7 @@ import pytest
 
 from server.db.models import Step
 from server.services.frames import decode_png
-from workers import runs
+from server.services import training_runs as runs
 from workers.graspnet import best_grasp, cell_to_pixel, heat_map, model_from_bytes
 
 FRAME = (480, 640)

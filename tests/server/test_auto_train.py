@@ -73,6 +73,7 @@ def test_recording_succeeds_when_the_queue_fails_and_the_run_waits_queued_for_th
                                                                                        monkeypatch):
     import time
 
+    from server.services.training_process import RunReaper
     from workers.consumer import TrainingConsumer
 
     app, client = auto_training
@@ -90,9 +91,8 @@ def test_recording_succeeds_when_the_queue_fails_and_the_run_waits_queued_for_th
     assert run["status"] == "queued" and run["error"] is None  # the row is the truth
     assert run["id"] not in queue.pending_run_ids()
     monkeypatch.undo()  # the queue is back: a consumer's reaper puts the run's task on it
-    monkeypatch.setattr(queue, "stale_after_s", 0.05)
     time.sleep(0.1)
-    assert TrainingConsumer(queue).reap() == [run["id"]]
+    assert TrainingConsumer(queue, RunReaper(app.state.database.url, 0.05)).reap() == [run["id"]]
     assert queue.pending_run_ids() == {run["id"]}
     example = ok(client.post(f"/api/demonstrations/{demo}/steps/{pick['id']}/examples"))
     assert runs_of(client, pick["id"])[0]["id"] == example["training_run_id"]

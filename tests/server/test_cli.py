@@ -96,7 +96,8 @@ def test_worker_trains_as_many_runs_at_once_as_configured(monkeypatch, tmp_path)
     consumers = []
 
     class FakeConsumer:
-        def __init__(self, queue, workers: int = 1, embedded: bool = False) -> None:
+        def __init__(self, queue, reap, workers: int = 1, embedded: bool = False,
+                     reap_every_s: float = 15.0) -> None:
             consumers.append(workers)
 
         def run(self) -> None:

@@ -12,9 +12,9 @@ import pytest
 from server.core.config import Settings
 from server.db.database import Database
 from server.process import WorkerProcess
-from workers import runs
+from server.services import training_runs as runs
 from workers.graspnet import model_from_bytes
-from workers.queue import TrainingQueue
+from server.services.training_process import RunReaper, training_queue
 
 
 @pytest.fixture
@@ -57,7 +57,7 @@ def test_a_short_run_goes_through_a_consumer_process(setup, pick_demonstration, 
     _, _, pick = pick_demonstration(database)
     with database.session() as session:
         run = runs.create_run(session, pick, tiny_training)
-    queue = TrainingQueue.from_settings(settings)
+    queue = training_queue(settings)
     try:
         queue.enqueue(run.id)
     finally:
@@ -79,7 +79,7 @@ def test_a_killed_worker_s_run_resumes_from_its_checkpoint_on_another_worker(set
     with database.session() as session:
         run = runs.create_run(session, pick, {"iterations": 80, "batch_size": 8, "checkpoint_every": 10,
                                               "eval_samples": 32})
-    queue = TrainingQueue.from_settings(settings)
+    queue = training_queue(settings)
     try:
         queue.enqueue(run.id)
     finally:
@@ -111,7 +111,7 @@ def test_a_run_whose_worker_ended_before_it_claimed_the_run_is_trained_by_anothe
     _, _, pick = pick_demonstration(database)
     with database.session() as session:
         run = runs.create_run(session, pick, tiny_training)
-    queue = TrainingQueue.from_settings(settings)
+    queue = training_queue(settings)
     try:
         queue.enqueue(run.id)
         first = setup.start(env)
@@ -132,7 +132,7 @@ def test_a_run_whose_worker_ended_before_it_claimed_the_run_is_trained_by_anothe
 
 
 def _training_processes() -> list[int]:
-    """Pids of the training child processes (``python -m workers.process``) on this machine."""
+    """Pids of the training child processes (``python -m server.services.training_process``) on this machine."""
     pids = []
     for entry in os.listdir("/proc"):
         if entry.isdigit():
@@ -141,7 +141,7 @@ def _training_processes() -> list[int]:
                     argv = f.read().split(b"\0")
             except OSError:
                 continue
-            if b"workers.process" in argv:
+            if b"server.services.training_process" in argv:
                 pids.append(int(entry))
     return pids
 
@@ -152,7 +152,7 @@ def test_training_runs_at_the_configured_niceness(setup, pick_demonstration, wai
     _, _, pick = pick_demonstration(database)
     with database.session() as session:
         run = runs.create_run(session, pick, {"iterations": 400, "batch_size": 8, "eval_samples": 32})
-    queue = TrainingQueue.from_settings(settings)
+    queue = training_queue(settings)
     try:
         queue.enqueue(run.id)
     finally:
@@ -174,20 +174,19 @@ def test_after_a_database_outage_the_reaper_gives_live_runs_a_stale_time_to_beat
     """Every heartbeat is as old as the outage once the database is back: the reaper's first
     rounds must not take the runs for dead (their workers beat again within half a second), but
     one whose worker really died is re-queued a stale time later."""
-    from sqlalchemy.exc import OperationalError
-
-    from workers.consumer import TrainingConsumer
+    from workers.consumer import ServiceUnavailable, TrainingConsumer
 
     settings, _, database = setup()
     _, _, pick = pick_demonstration(database)
     with database.session() as session:
         run = runs.create_run(session, pick, tiny_training)
         assert runs.claim_run(session, run.id, "a worker")
-    queue = TrainingQueue.from_settings(settings.model_copy(update={"training_stale_after_s": 1.0}))
-    reaper = TrainingConsumer(queue)
+    queue = training_queue(settings)
+    run_reaper = RunReaper(settings.database_url, stale_after_s=1.0)
+    reaper = TrainingConsumer(queue, run_reaper)
     time.sleep(1.2)  # the database is down meanwhile: the heartbeat goes stale
-    monkeypatch.setattr(queue, "database_url", "postgresql+psycopg://postgres@127.0.0.1:1/down")
-    with pytest.raises(OperationalError, match="Connection refused"):
+    monkeypatch.setattr(run_reaper, "database_url", "postgresql+psycopg://postgres@127.0.0.1:1/down")
+    with pytest.raises(ServiceUnavailable, match="database is unavailable"):
         reaper.reap()
     monkeypatch.undo()  # the database is back
     assert reaper.reap() == []  # stale, but its worker has had no chance to beat yet

@@ -1,63 +1,57 @@
-"""Train a pick step's GraspNet on the task queue; follow, list and cancel training runs.
-Queued and cancelled runs also go out on ``/api/events`` (``training.*``), and so does their
-progress (:mod:`server.services.training_events`)."""
+"""Train a step's model on the task queue; follow, list and cancel training runs. Queued and
+cancelled runs also go out on ``/api/events`` (``training.*``), and so does their progress
+(:mod:`server.services.training_events`)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request, status
+from typing import Annotated
 
-from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, SessionDep
-from server.errors import Conflict, InvalidRequest, NotFound, check_id
+from fastapi import APIRouter, Query, status
+
+from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, SessionDep, TrainingDep
 from server.services import demonstrations as store
-from server.training_schemas import TrainingRunList, TrainingRunOut, TrainRequest
-from workers import runs
+from server.services.training_kinds import get_kind, kind_names
+from server.training_schemas import TrainingKindOut, TrainingRunList, TrainingRunOut, TrainRequest
 
 router = APIRouter(tags=["training"])
 RESPONSES = {404: {"description": "unknown demonstration, step or run"},
              409: {"description": "the step already has an active run, or the run is over"},
-             422: {"description": "not a pick step, no hover frame, or an invalid config"}}
+             422: {"description": "the step cannot be trained so, an unknown kind, or an invalid config"}}
 
 
-def _mapped(call, *args):
-    try:
-        return call(*args)
-    except runs.RunNotFound as exc:
-        raise NotFound(str(exc)) from None
-    except runs.RunRefused as exc:
-        raise InvalidRequest(str(exc)) from None
-    except runs.RunConflict as exc:
-        raise Conflict(str(exc)) from None
+@router.get("/training-kinds", response_model=list[TrainingKindOut])
+def list_training_kinds() -> list[TrainingKindOut]:
+    """What can be trained: one kind per learned skill, with its config's schema and defaults."""
+    return [TrainingKindOut(name=name, description=get_kind(name).description,
+                            config_schema=get_kind(name).config.model_json_schema()) for name in kind_names()]
 
 
 @router.post("/demonstrations/{demonstration_id}/steps/{step_id}/train", response_model=TrainingRunOut,
              status_code=status.HTTP_202_ACCEPTED, responses=RESPONSES)
-def train_step(demonstration_id: int, step_id: int, session: SessionDep, request: Request,
+def train_step(demonstration_id: int, step_id: int, session: SessionDep, training: TrainingDep,
                body: TrainRequest | None = None) -> TrainingRunOut:
-    """Queue a training run for a pick step; a worker picks it up (``cobot serve``'s own, or
+    """Queue a training run for a step; a worker picks it up (``cobot serve``'s own, or
     ``cobot worker``)."""
     store.get_step(session, demonstration_id, step_id)  # 404 unless the step is in the demonstration
     session.expunge_all()
-    run = _mapped(request.app.state.training.train, session, step_id, body.config if body else None)
-    return TrainingRunOut.from_row(run)
+    body = body or TrainRequest()
+    return TrainingRunOut.from_row(training.train(session, step_id, body.config, body.kind))
 
 
 @router.get("/training-runs", response_model=TrainingRunList)
-def list_training_runs(session: SessionDep, step_id: IdFilterQuery = None,
+def list_training_runs(session: SessionDep, training: TrainingDep, step_id: IdFilterQuery = None,
+                       kind: Annotated[str | None, Query(max_length=32, description="only runs of this kind")] = None,
                        offset: OffsetQuery = 0, limit: LimitQuery = 50) -> TrainingRunList:
-    rows, total = runs.list_runs(session, step_id, offset, limit)
+    rows, total = training.list(session, step_id, kind, offset, limit)
     return TrainingRunList(items=[TrainingRunOut.from_row(r) for r in rows], total=total)
 
 
 @router.get("/training-runs/{run_id}", response_model=TrainingRunOut, responses={404: {"description": "unknown run"}})
-def get_training_run(run_id: int, session: SessionDep) -> TrainingRunOut:
-    check_id(run_id, "training run")
-    return TrainingRunOut.from_row(_mapped(runs.get_run, session, run_id))
+def get_training_run(run_id: int, session: SessionDep, training: TrainingDep) -> TrainingRunOut:
+    return TrainingRunOut.from_row(training.get(session, run_id))
 
 
 @router.post("/training-runs/{run_id}/cancel", response_model=TrainingRunOut, responses=RESPONSES)
-def cancel_training_run(run_id: int, session: SessionDep, request: Request) -> TrainingRunOut:
+def cancel_training_run(run_id: int, session: SessionDep, training: TrainingDep) -> TrainingRunOut:
     """Cancel a queued or running run; a running one stops within a second."""
-    check_id(run_id, "training run")
-    out = TrainingRunOut.from_row(_mapped(runs.cancel_run, session, run_id))
-    request.app.state.events.publish("training.cancelled", {"id": out.id, "step_id": out.step_id})
-    return out
+    return TrainingRunOut.from_row(training.cancel(session, run_id))

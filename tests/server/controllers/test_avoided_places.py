@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from server.controllers.smart_grasp import find_object
+from server.controllers.grasp_perception import find_object
 from workers.graspnet import GraspNet, cell_to_pixel
 
 FRAME = np.full((480, 640, 3), 128, np.uint8)

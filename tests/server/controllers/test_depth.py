@@ -11,7 +11,7 @@ import pytest
 
 from server.bench.grasp import DEFAULT_OBJECTS
 from server.controllers.depth import approach_clearance, lift, project
-from server.controllers.smart_grasp import ServoConfig
+from server.controllers.grasp_servo import ServoConfig
 from sim_backend.robot import Pose
 from sim_backend.sim_panda import top_down_orientation
 

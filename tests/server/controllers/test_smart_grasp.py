@@ -13,20 +13,20 @@ import pytest
 
 from server.bench.grasp import Placement, Workcell, in_bin, run_trial
 from server.controllers import Outcome, StepContext, StepTarget, default_registry
-from server.controllers.smart_grasp import (
-    GraspModel,
-    ServoConfig,
-    SmartGraspController,
+from server.controllers.grasp_perception import (
     WRIST_LIMIT,
-    _plateau_centre,
-    bezier_speed,
     find_object,
     plan_turn,
+    plateau_centre,
     read_frame,
-    relative_target,
     turn_candidates,
-    turned_about_approach,
     wrap_angle,
+)
+from server.controllers.grasp_servo import ServoConfig, bezier_speed
+from server.controllers.smart_grasp import GraspModel, SmartGraspController
+from server.geometry import (
+    relative_target,
+    turned_about_approach,
 )
 from sim_backend.robot import Pose
 from workers.graspnet import GraspNet, prepare_for_inference
@@ -254,7 +254,7 @@ def test_a_saturated_plateau_is_located_at_its_centre():
     q = np.zeros((9, 9))
     q[3:6, 4:7] = 1.0  # saturated over 3 x 3 cells centred on (4, 5)
     q[4, 3] = 0.7      # and leaning a little to the left
-    row, col = _plateau_centre(q, 3, 6)  # the arg-max may land on any plateau cell
+    row, col = plateau_centre(q, 3, 6)  # the arg-max may land on any plateau cell
     assert row == pytest.approx(4.0) and 4.8 < col < 5.0
 
 

@@ -1,6 +1,11 @@
-"""Training runs in the database: create a run for a pick step, execute it (claim, train, report),
+"""Training runs in the database: create a run for a step, execute it (claim, train, report),
 cancel it, find stale ones, and read the latest weights of a step. Plain functions that know
 nothing of the task queue, so a test, a queue task or a script can call them alike.
+
+Every run has a *kind* (:mod:`server.services.training_kinds`: ``graspnet`` for the Smart grasp
+controller, one per learned skill): the kind says which steps it trains, how its config is
+validated, which data it reads and which training function runs; everything here is the same for
+every kind. A step has at most one active run per kind.
 
 The TrainingRun row is the truth. A worker claims a run with a conditional UPDATE (only a queued
 run, or a running one whose heartbeat is stale, can be claimed), and every later write is
@@ -36,14 +41,16 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any, Callable, Mapping
 
-import cv2
-import numpy as np
+from pydantic import BaseModel
+
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from server.db.engine import database_unavailable, make_engine, make_session_factory
-from server.db.models import ACTIVE_RUN_STATUSES, Example, Step, TrainingRun, utcnow
-from workers.training import Checkpoint, TrainingConfig, train
+from server.db.models import ACTIVE_RUN_STATUSES, Step, TrainingRun, utcnow
+from server.errors import Conflict, NotFound
+from server.services.training_kinds import DEFAULT_KIND, RunKind, get_kind
+from workers.training import Checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -51,29 +58,9 @@ HEARTBEAT_S = 0.5
 """How often a running run writes its progress and heartbeat, and looks for a cancellation."""
 STALE_AFTER_S = 30.0
 """A running run whose heartbeat is older than this lost its worker."""
-MAX_NEGATIVE_FRAMES = 32
-"""Other demonstrations' hover frames used as negatives (the newest ones)."""
 RESULT_RETRY_S = 300.0
 """How long a finished training waits for an unavailable database to store its result. Past
 that, the training process gives up: the run goes stale and resumes from its last checkpoint."""
-
-
-class RunRefused(ValueError):
-    """The step cannot be trained (not a pick step, no hover frame)."""
-
-
-class RunConflict(Exception):
-    """The step already has a queued or running run, or the run is already over."""
-
-
-class RunNotFound(LookupError):
-    """No such step or run."""
-
-
-@dataclass
-class TrainingData:
-    hover_frames: list[np.ndarray]   # the step's hover frame, then its examples' frames
-    negative_frames: list[np.ndarray]
 
 
 # -- creating, cancelling, reading -------------------------------------------------------------
@@ -88,74 +75,55 @@ def database_now(session: Session) -> datetime:
     return utcnow()
 
 
-def _decode(png: bytes) -> np.ndarray:
-    bgr = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise ValueError("a stored frame could not be decoded")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+Config = BaseModel | Mapping[str, Any] | None
 
 
-def _hover_step(session: Session, step: Step) -> Step | None:
-    """The step before a pick step: the robot at p_hover, whose frame the network learns from."""
-    return session.scalar(select(Step).where(Step.demonstration_id == step.demonstration_id,
-                                             Step.position == step.position - 1))
-
-
-def check_trainable(session: Session, step: Step) -> Step:
-    """The hover step of ``step``; :class:`RunRefused` saying why if ``step`` cannot be trained."""
-    if step.action != "pick":
-        raise RunRefused(f"step {step.id} is a {step.action!r} step: only pick steps have a "
-                         "grasp network to train")
-    hover = _hover_step(session, step)
-    if hover is None or hover.frame_id is None:
-        raise RunRefused(f"pick step {step.id} has no hover frame to train from: the step before "
-                         "it must have a camera frame (record it again with the camera on)")
-    return hover
-
-
-def create_run(session: Session, step_id: int, config: TrainingConfig | Mapping[str, Any] | None = None,
-               ) -> TrainingRun:
-    """Queue a training run for a pick step (committed when this returns). Raises
-    :class:`RunNotFound`, :class:`RunRefused`, :class:`RunConflict` if the step has an active
-    run, and ``pydantic.ValidationError`` for a bad config."""
-    run, _ = _insert_run(session, step_id, config, supersede=False)
+def create_run(session: Session, step_id: int, config: Config = None, kind: str = DEFAULT_KIND) -> TrainingRun:
+    """Queue a training run of ``kind`` for a step (committed when this returns). Raises
+    :class:`NotFound`, :class:`InvalidRequest` (the step cannot be trained so, an unknown kind),
+    :class:`Conflict` if the step has an active run of that kind, and ``pydantic.ValidationError``
+    for a bad config."""
+    run, _ = _insert_run(session, step_id, config, get_kind(kind), supersede=False)
     return run
 
 
-def replace_run(session: Session, step_id: int, config: TrainingConfig | Mapping[str, Any] | None = None,
-                ) -> tuple[TrainingRun, list[int]]:
+def replace_run(session: Session, step_id: int, config: Config = None,
+                kind: str = DEFAULT_KIND) -> tuple[TrainingRun, list[int]]:
     """Queue a training run for a pick step, cancelling its active run in the same transaction
     (new training data, such as an extra example, makes that run's model out of date; its
     worker stops within a second). ``config=None`` takes the config of the step's newest run,
     so that settings an operator chose carry over, or else the defaults. Returns the new run and
     the ids of the runs it cancelled; raises as :func:`create_run` does, except for conflicts."""
-    return _insert_run(session, step_id, config, supersede=True)
+    return _insert_run(session, step_id, config, get_kind(kind), supersede=True)
 
 
-def _insert_run(session: Session, step_id: int, config, supersede: bool) -> tuple[TrainingRun, list[int]]:
-    if config is not None and not isinstance(config, TrainingConfig):
-        config = TrainingConfig.model_validate(config)
+def _insert_run(session: Session, step_id: int, config: Config, kind: RunKind,
+                supersede: bool) -> tuple[TrainingRun, list[int]]:
+    if config is not None and not isinstance(config, kind.config):
+        config = kind.config.model_validate(config if isinstance(config, Mapping) else config.model_dump())
     with session.begin():
         # Lock the step: two requests must not both find "no active run" and both insert.
         step = session.scalar(select(Step).where(Step.id == step_id).with_for_update())
         if step is None:
-            raise RunNotFound(f"step {step_id} does not exist")
-        check_trainable(session, step)
+            raise NotFound(f"step {step_id} does not exist")
+        kind.check(session, step)
         now = database_now(session)
         if config is None:
-            newest = (session.scalar(select(TrainingRun.config).where(TrainingRun.step_id == step_id)
-                                     .order_by(TrainingRun.id.desc()).limit(1)) if supersede else None)
-            config = TrainingConfig.model_validate(newest or {})
+            newest = (session.scalar(select(TrainingRun.config).where(
+                TrainingRun.step_id == step_id, TrainingRun.kind == kind.name)
+                .order_by(TrainingRun.id.desc()).limit(1)) if supersede else None)
+            config = kind.config.model_validate(newest or {})
         active = list(session.scalars(select(TrainingRun.id).where(
-            TrainingRun.step_id == step_id, TrainingRun.status.in_(ACTIVE_RUN_STATUSES))))
+            TrainingRun.step_id == step_id, TrainingRun.kind == kind.name,
+            TrainingRun.status.in_(ACTIVE_RUN_STATUSES))))
         if active and not supersede:
-            raise RunConflict(f"step {step_id} already has an active training run ({active[0]}); "
+            raise Conflict(f"step {step_id} already has an active training run ({active[0]}); "
                               "cancel it first or wait for it to finish")
         if active:
             session.execute(update(TrainingRun).where(
                 TrainingRun.id.in_(active), TrainingRun.status.in_(ACTIVE_RUN_STATUSES))
                 .values(status="cancelled", finished_at=now))
-        run = TrainingRun(step_id=step_id, status="queued", config=config.model_dump(mode="json"),
+        run = TrainingRun(step_id=step_id, kind=kind.name, status="queued", config=config.model_dump(mode="json"),
                           iteration=0, total_iterations=config.iterations, loss_curve=[], created_at=now)
         session.add(run)
         session.flush()
@@ -165,25 +133,25 @@ def _insert_run(session: Session, step_id: int, config, supersede: bool) -> tupl
 def get_run(session: Session, run_id: int) -> TrainingRun:
     run = session.get(TrainingRun, run_id)
     if run is None:
-        raise RunNotFound(f"training run {run_id} does not exist")
+        raise NotFound(f"training run {run_id} does not exist")
     return run
 
 
-def list_runs(session: Session, step_id: int | None = None, offset: int = 0,
-              limit: int = 50) -> tuple[list[TrainingRun], int]:
+def list_runs(session: Session, step_id: int | None = None, offset: int = 0, limit: int = 50,
+              kind: str | None = None) -> tuple[list[TrainingRun], int]:
     """Newest first, without the checkpoint bytes being needed by the caller."""
     query = select(TrainingRun)
     count = select(func.count(TrainingRun.id))
-    if step_id is not None:
-        query = query.where(TrainingRun.step_id == step_id)
-        count = count.where(TrainingRun.step_id == step_id)
+    for column, value in ((TrainingRun.step_id, step_id), (TrainingRun.kind, kind)):
+        if value is not None:
+            query, count = query.where(column == value), count.where(column == value)
     rows = list(session.scalars(query.order_by(TrainingRun.id.desc()).offset(offset).limit(limit)))
     return rows, session.scalar(count) or 0
 
 
 def cancel_run(session: Session, run_id: int) -> TrainingRun:
     """Mark a queued or running run cancelled; its worker stops within a second.
-    :class:`RunConflict` if the run is already over."""
+    :class:`Conflict` if the run is already over."""
     with session.begin():
         now = database_now(session)
         result = session.execute(update(TrainingRun).where(
@@ -191,23 +159,23 @@ def cancel_run(session: Session, run_id: int) -> TrainingRun:
             .values(status="cancelled", finished_at=now))
         run = get_run(session, run_id)
         if result.rowcount == 0:
-            raise RunConflict(f"training run {run_id} is already {run.status}")
+            raise Conflict(f"training run {run_id} is already {run.status}")
     return run
 
 
-def latest_weights(session: Session, step_id: int) -> bytes | None:
-    """The newest checkpoint of the step's newest run that has one (state_dict bytes), so the
-    smart controller can be tried while the model still trains; ``None`` if there is none."""
+def latest_weights(session: Session, step_id: int, kind: str = DEFAULT_KIND) -> bytes | None:
+    """The newest checkpoint of the step's newest run of ``kind`` that has one (state_dict bytes),
+    so its controller can be tried while the model still trains; ``None`` if there is none."""
     return session.scalar(select(TrainingRun.checkpoint).where(
-        TrainingRun.step_id == step_id, TrainingRun.checkpoint.is_not(None))
+        TrainingRun.step_id == step_id, TrainingRun.kind == kind, TrainingRun.checkpoint.is_not(None))
         .order_by(TrainingRun.id.desc()).limit(1))
 
 
-def latest_checkpoint(session: Session, step_id: int) -> tuple[int, int] | None:
+def latest_checkpoint(session: Session, step_id: int, kind: str = DEFAULT_KIND) -> tuple[int, int] | None:
     """``(run id, checkpoint iteration)`` of the checkpoint :func:`latest_weights` would return,
     without loading it (to look it up in a cache first); ``None`` if the step has none."""
     row = session.execute(select(TrainingRun.id, TrainingRun.checkpoint_iteration).where(
-        TrainingRun.step_id == step_id, TrainingRun.checkpoint.is_not(None))
+        TrainingRun.step_id == step_id, TrainingRun.kind == kind, TrainingRun.checkpoint.is_not(None))
         .order_by(TrainingRun.id.desc()).limit(1)).first()
     return (row[0], row[1] or 0) if row is not None else None
 
@@ -218,22 +186,6 @@ def run_checkpoint(session: Session, run_id: int) -> tuple[int, bytes] | None:
     row = session.execute(select(TrainingRun.checkpoint_iteration, TrainingRun.checkpoint).where(
         TrainingRun.id == run_id, TrainingRun.checkpoint.is_not(None))).first()
     return (row[0] or 0, row[1]) if row is not None else None
-
-
-def load_training_data(session: Session, step: Step) -> TrainingData:
-    hover = check_trainable(session, step)
-    positives = [_decode(hover.frame.png)]
-    examples = session.scalars(select(Example).where(Example.step_id == step.id).order_by(Example.id))
-    positives += [_decode(example.frame.png) for example in examples]
-    negatives = []
-    other_picks = session.scalars(select(Step).where(
-        Step.action == "pick", Step.demonstration_id != step.demonstration_id)
-        .order_by(Step.id.desc()).limit(MAX_NEGATIVE_FRAMES))
-    for pick in other_picks:
-        other_hover = _hover_step(session, pick)
-        if other_hover is not None and other_hover.frame is not None:
-            negatives.append(_decode(other_hover.frame.png))
-    return TrainingData(positives, negatives)
 
 
 # -- stale runs --------------------------------------------------------------------------------
@@ -409,8 +361,9 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
             with sessions() as session:
                 run = get_run(session, run_id)
                 step = session.get(Step, run.step_id)
-                data = load_training_data(session, step)
-                config = TrainingConfig.model_validate(run.config)
+                kind = get_kind(run.kind)
+                data = kind.load(session, step)
+                config = kind.config.model_validate(run.config)
                 resume = None
                 if run.checkpoint is not None and run.optimizer_state is not None:
                     done = run.checkpoint_iteration or 0
@@ -446,9 +399,8 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
                                 run_id, checkpoint.iteration)
 
             try:
-                result = train(data.hover_frames, config, data.negative_frames, on_progress=on_progress,
-                               on_checkpoint=on_checkpoint, should_stop=reporter.should_stop,
-                               resume_from=resume)
+                result = kind.train(data, config, on_progress=on_progress, on_checkpoint=on_checkpoint,
+                                    should_stop=reporter.should_stop, resume_from=resume)
             except Exception as exc:  # noqa: BLE001
                 return _fail(sessions, run_id, worker_id, exc)
             if result.stopped:

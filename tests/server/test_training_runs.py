@@ -12,9 +12,11 @@ from pydantic import ValidationError
 from sqlalchemy import update
 
 from server.db.database import Database
-from server.db.models import TrainingRun, utcnow
+from server.db.models import Step, TrainingRun, utcnow
+from server.errors import Conflict, InvalidRequest, NotFound
 from server.services import demonstrations as store
-from workers import runs
+from server.services import training_runs as runs
+from server.services.training_kinds import load_training_data
 from workers.graspnet import GraspNet, state_dict_from_bytes
 
 
@@ -55,8 +57,8 @@ def test_examples_are_extra_positives(database, pick_demonstration, tiny_trainin
     demo, _, pick = pick_demonstration(database)
     with database.session() as session:
         store.add_example(session, demo, pick, pick_demonstration.snapshot(3))
-        step = session.get(runs.Step, pick)
-        data = runs.load_training_data(session, step)
+        step = session.get(Step, pick)
+        data = load_training_data(session, step)
     assert len(data.hover_frames) == 2 and data.negative_frames == []
 
 
@@ -64,11 +66,11 @@ def test_a_run_is_refused_for_a_move_step_or_a_pick_without_hover_frame(database
     _, move, _ = pick_demonstration(database)
     _, _, blind_pick = pick_demonstration(database, hover_frame=False)
     with database.session() as session:
-        with pytest.raises(runs.RunRefused, match="only pick steps"):
+        with pytest.raises(InvalidRequest, match="only pick steps"):
             runs.create_run(session, move)
-        with pytest.raises(runs.RunRefused, match="no hover frame"):
+        with pytest.raises(InvalidRequest, match="no hover frame"):
             runs.create_run(session, blind_pick)
-        with pytest.raises(runs.RunNotFound):
+        with pytest.raises(NotFound):
             runs.create_run(session, 999_999)
 
 
@@ -82,7 +84,7 @@ def test_a_second_active_run_for_a_step_is_a_conflict(database, pick_demonstrati
     _, _, pick = pick_demonstration(database)
     with database.session() as session:
         runs.create_run(session, pick, tiny_training)
-        with pytest.raises(runs.RunConflict, match="already has an active"):
+        with pytest.raises(Conflict, match="already has an active"):
             runs.create_run(session, pick, tiny_training)
 
 
@@ -106,7 +108,7 @@ def test_replacing_without_an_earlier_run_queues_one_with_the_defaults(database,
     with database.session() as session:
         run, cancelled = runs.replace_run(session, pick)
         assert cancelled == [] and run.total_iterations == 1000
-        with pytest.raises(runs.RunRefused, match="only pick steps"):
+        with pytest.raises(InvalidRequest, match="only pick steps"):
             runs.replace_run(session, move)
 
 
@@ -159,7 +161,7 @@ def test_cancelling_stops_a_running_run_within_a_second(database, pick_demonstra
     assert outcome["status"] == "stopped"
     after = _run(database, run.id)
     assert after.status == "cancelled" and after.finished_at is not None
-    with database.session() as session, pytest.raises(runs.RunConflict, match="already cancelled"):
+    with database.session() as session, pytest.raises(Conflict, match="already cancelled"):
         runs.cancel_run(session, run.id)
 
 
