@@ -75,3 +75,17 @@ def test_unknown_ids_are_404(client, demo):
     assert client.post(f"/api/demonstrations/{demo_id + 1000}/steps/{pick}/train").status_code == 404
     assert client.get("/api/training-runs/999999").status_code == 404
     assert client.post("/api/training-runs/999999/cancel").status_code == 404
+
+
+def test_training_kinds_are_listed_and_an_unknown_kind_is_422_naming_the_known_ones(client, demo):
+    kinds = client.get("/api/training-kinds").json()
+    graspnet = next(k for k in kinds if k["name"] == "graspnet")
+    assert graspnet["config_schema"]["properties"]["iterations"]["default"] == 1000
+    demo_id, _, pick = demo
+    response = client.post(f"/api/demonstrations/{demo_id}/steps/{pick}/train", json={"kind": "telepathy"})
+    assert response.status_code == 422 and "unknown training kind 'telepathy'" in response.json()["detail"]
+    assert "graspnet" in response.json()["detail"]
+    assert client.get("/api/training-runs", params={"step_id": pick}).json()["total"] == 0
+    assert client.get("/api/training-runs", params={"kind": "telepathy"}).status_code == 422
+    listed = client.get("/api/training-runs", params={"kind": "graspnet"})
+    assert listed.status_code == 200 and listed.json()["total"] == 0

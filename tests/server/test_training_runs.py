@@ -8,7 +8,7 @@ import time
 from datetime import timedelta
 
 import pytest
-from pydantic import ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from sqlalchemy import update
 
 from server.db.database import Database
@@ -16,7 +16,8 @@ from server.db.models import Step, TrainingRun, utcnow
 from server.errors import Conflict, InvalidRequest, NotFound
 from server.services import demonstrations as store
 from server.services import training_runs as runs
-from server.services.training_kinds import load_training_data
+from server.services.training_kinds import RunKind, load_training_data, register_kind
+from workers.training import Checkpoint, TrainingResult
 from workers.graspnet import GraspNet, state_dict_from_bytes
 
 
@@ -246,3 +247,61 @@ def test_heartbeats_go_by_the_database_clock_not_the_workers(postgres_url, pick_
             assert runs.requeue_stale_runs(session, stale_after_s=0.2) == [run.id]
     finally:
         database.dispose()
+
+
+# -- kinds: the machinery is the same for every learned skill --------------------------------------
+
+
+class _CountConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    iterations: int = Field(30, ge=1)
+    checkpoint_every: int = 10
+
+
+def _count_train(data, config, *, on_progress, on_checkpoint, should_stop, resume_from):
+    """A learner of another kind: its 'weights' are the iteration it reached and the step's name."""
+    start = resume_from[0] if resume_from is not None else 0
+    for iteration in range(start + 1, config.iterations + 1):
+        if should_stop():
+            break
+        on_progress(iteration, 1.0 / iteration)
+        if iteration % config.checkpoint_every == 0:
+            on_checkpoint(Checkpoint(iteration, f"{data}:{iteration}".encode(), b"opt"))
+    done = iteration
+    return TrainingResult(f"{data}:{done}".encode(), b"opt", done, [], start + 1, {"reached": done}, {},
+                          stopped=done < config.iterations)
+
+
+@pytest.fixture
+def counting_kind():
+    kind = register_kind(RunKind("counting", "a test learner", _CountConfig,
+                                 check=lambda session, step: None,
+                                 load=lambda session, step: step.action, train=_count_train))
+    yield kind
+    from server.services import training_kinds
+    training_kinds._KINDS.pop("counting")
+
+
+def test_a_second_kind_uses_the_same_runs_without_touching_the_first(database, pick_demonstration,
+                                                                      tiny_training, counting_kind):
+    _, move, pick = pick_demonstration(database)
+    with database.session() as session:
+        grasp = runs.create_run(session, pick, tiny_training).id
+        counting = runs.create_run(session, pick, {"iterations": 25}, kind="counting")  # no conflict
+        assert counting.kind == "counting" and counting.total_iterations == 25
+        counting = counting.id
+        with pytest.raises(Conflict, match="already has an active"):
+            runs.create_run(session, pick, kind="counting")
+        with pytest.raises(ValidationError, match="lr"):
+            runs.create_run(session, move, {"lr": 0.1}, kind="counting")
+        with pytest.raises(InvalidRequest, match="unknown training kind 'nope'.*counting, graspnet"):
+            runs.create_run(session, pick, kind="nope")
+    assert runs.execute_run(database.url, counting, "w") == "succeeded"
+    done = _run(database, counting)
+    assert done.metrics == {"reached": 25} and done.loss_curve[-1] == pytest.approx(1 / 25)
+    with database.session() as session:
+        assert runs.latest_weights(session, pick, kind="counting") == b"pick:25"
+        assert runs.latest_weights(session, pick) is None  # graspnet: still only queued
+        assert runs.list_runs(session, kind="counting")[1] == 1
+        assert [r.id for r in runs.list_runs(session, pick, kind="graspnet")[0]] == [grasp]
