@@ -59,6 +59,9 @@ class Outcome(str, enum.Enum):
     REFUSED = "refused"
     """The controller would not start (unreachable target, ...); the robot did not move."""
     FAILED = "failed"
+    DROPPED = "dropped"
+    """The object a pick had grasped was no longer held when the step came to an end (a move) or
+    was about to let it go (a place)."""
     CANCELLED = "cancelled"
 
 
@@ -84,6 +87,9 @@ class StepContext:
     cancel: threading.Event = field(default_factory=threading.Event)
     emit: Callable[[dict], None] = lambda event: None
     speed: float = 1.0
+    holding: str | None = None
+    """The object the run carries since its last successful pick (``None``: nothing, or no pick
+    before this step in the run): a move or place step fails as dropped if it is no longer held."""
 
     @property
     def previous(self) -> StepTarget | None:

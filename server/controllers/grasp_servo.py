@@ -57,8 +57,11 @@ class ServoConfig:
     orientation (both speeds below the ones these errors command)."""
     min_quality: float = 0.3
     """A frame whose best Q is below this does not show the object."""
-    timeout_s: float = 8.0
-    """Robot time after which the search is given up (the step fails)."""
+    max_iterations: int = 80
+    """Control iterations after which the search is given up (the step fails): 8 s of robot time
+    at ``period_s`` on a free machine. A budget in iterations, not in time: in real time a busy CPU
+    makes each iteration take longer (the frame, the network), which must cost the servo speed,
+    not its success."""
     choose_within_px: float = 40.0
     """The turn is planned when the object is first seen, and again when it first comes this close
     to the image centre, where the view of it is best."""

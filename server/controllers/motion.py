@@ -16,14 +16,37 @@ def error_outcome(context: StepContext, error: RobotError) -> Outcome:
     return Outcome.CANCELLED if context.cancel.is_set() or isinstance(error, EStopEngaged) else Outcome.FAILED
 
 
+DROP_CHECKS = 5
+"""Times the grip is looked at, ``DROP_CHECK_S`` apart, before an object is taken for dropped (a
+finger's contact may flicker for a physics step while the held object settles)."""
+DROP_CHECK_S = 0.02
+
+
+def dropped(context: StepContext) -> str | None:
+    """The object the run carried, if the gripper no longer holds it (checked when a move ends and
+    before a place lets go)."""
+    if context.holding is None or context.step.action == "pick":
+        return None
+    for _ in range(DROP_CHECKS):
+        if context.robot.get_state().holding_object == context.holding:
+            return None
+        context.robot.wait(DROP_CHECK_S)
+    return context.holding
+
+
 def finish_step(context: StepContext, controller: str, motion: MotionResult) -> StepResult:
     """After the arm reached the step's pose: close the gripper for a pick (and say whether it
-    holds something), open it for a place."""
+    holds something), open it for a place. A move or place step that no longer holds the object
+    the run picked fails as :attr:`Outcome.DROPPED` (before a place opens the gripper)."""
     robot, step = context.robot, context.step
     duration = motion.duration
     details = {"motion": motion.details}
     if motion.status is MotionStatus.STOPPED or context.cancel.is_set():
         return StepResult(Outcome.CANCELLED, controller, duration, details=details)
+    lost = dropped(context)
+    if lost is not None:
+        return StepResult(Outcome.DROPPED, controller, duration,
+                          error=f"the {lost} was dropped: the gripper no longer holds it", details=details)
     if motion.status is not MotionStatus.COMPLETED:
         return StepResult(Outcome.FAILED, controller, duration, error=f"motion {motion.status.value}",
                           details=details)

@@ -21,10 +21,11 @@ default) and the result says so.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple, Sequence
+from typing import Callable, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
@@ -69,6 +70,30 @@ class LiveView:
     step_id: int | None = None
     at: float = 0.0
     details: dict = field(default_factory=dict)
+
+
+class LoopRate:
+    """How fast a control loop ran: iterations per wall second, and the wall time its law took
+    per iteration (the frame's network, mostly), for the step's result."""
+
+    def __init__(self) -> None:
+        self.started = time.perf_counter()
+        self.iterations = 0
+        self.compute_s = 0.0
+
+    @contextlib.contextmanager
+    def computing(self) -> Iterator[None]:
+        begun = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.iterations += 1
+            self.compute_s += time.perf_counter() - begun
+
+    def summary(self) -> dict:
+        elapsed = time.perf_counter() - self.started
+        return {"loop_hz": round(self.iterations / elapsed, 2) if elapsed > 0 else None,
+                "compute_ms": round(1000 * self.compute_s / self.iterations, 1) if self.iterations else None}
 
 
 class SmartGraspController(Controller):
@@ -195,26 +220,29 @@ class SmartGraspController(Controller):
         c, robot = self.config, context.robot
         start = robot.get_state().time
         law = GraspServo(model.model, c, origin=robot.get_state().ee_pose.orientation)
+        rate = LoopRate()
         while True:
             if context.cancel.is_set():
-                return {"status": "cancelled", "iterations": law.iterations}
+                return {"status": "cancelled", "iterations": law.iterations, **rate.summary()}
             frame = robot.capture_frame(include_depth=False)
             state = robot.get_state()
             avoided = self._avoided_pixels(avoid, frame.ee_pose, frame.rgb, robot)
-            verdict = law.update(ServoObservation(frame.rgb, state.ee_pose.orientation,
-                                                  state.joint_positions[WRIST_JOINT], avoided))
+            with rate.computing():
+                verdict = law.update(ServoObservation(frame.rgb, state.ee_pose.orientation,
+                                                      state.joint_positions[WRIST_JOINT], avoided))
             if law.view is not None:
                 self._publish(context, frame.rgb, law.view, state.time - start)
             if isinstance(verdict, Lost):
-                return {"status": "lost", **verdict.details, "error": verdict.reason}
+                return {"status": "lost", **verdict.details, "error": verdict.reason, **rate.summary()}
             if isinstance(verdict, Converged):
                 robot.wait_until_idle(timeout=5.0)  # the last command runs out and the arm settles
-                return {"status": "converged", **verdict.details, "search_s": state.time - start}
-            if state.time - start > c.timeout_s:
+                return {"status": "converged", **verdict.details, "search_s": state.time - start,
+                        **rate.summary()}
+            if law.iterations >= c.max_iterations:
                 return {"status": "timeout", "iterations": law.iterations, "error_px": law.error_px,
-                        "phi": law.phi,
-                        "error": f"the servo did not settle in {c.timeout_s:g} s (still {law.error_px:.0f} px, "
-                                 f"{np.degrees(law.phi):.0f} deg off)"}
+                        "phi": law.phi, **rate.summary(),
+                        "error": f"the servo did not settle in {c.max_iterations} iterations (still "
+                                 f"{law.error_px:.0f} px, {np.degrees(law.phi):.0f} deg off)"}
             robot.set_ee_velocity(verdict.linear, verdict.angular_z, frame=verdict.frame,
                                   duration=1.5 * c.period_s)
             robot.wait(c.period_s)

@@ -71,6 +71,8 @@ class ReplayRun:
     status: ReplayStatus = ReplayStatus.RUNNING
     current_index: int | None = None
     results: list[dict] = field(default_factory=list)
+    holding: str | None = None
+    """What the run carries since its last successful pick (cleared by a place)."""
     error: str | None = None
     started_at: float = field(default_factory=time.time)
     finished_at: float | None = None
@@ -264,13 +266,16 @@ class ReplayEngine:
             else:
                 cancel = self._step_cancel = threading.Event()
                 context = StepContext(robot=self.robot_service.robot, step=current, steps=run.plan.steps,
-                                      cancel=cancel, speed=run.plan.speed, emit=self._emitter(run, index))
+                                      cancel=cancel, speed=run.plan.speed, emit=self._emitter(run, index),
+                                      holding=run.holding)
                 result = controller.execute(context)
             if result.outcome is Outcome.CANCELLED and self._pause.is_set() and not self._stop.is_set():
                 continue  # paused mid-step: redo it from where the arm is now
             if result.outcome is Outcome.CANCELLED:
                 run.status = ReplayStatus.STOPPED
                 return False
+            if result.outcome is Outcome.SUCCEEDED and step.action in ("pick", "place"):
+                run.holding = result.holding_object if step.action == "pick" else None
             record = result_record(index, step, result)
             run.results.append(record)
             self._publish("step_result", {"run_id": run.run_id, **record})

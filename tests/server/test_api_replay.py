@@ -166,3 +166,24 @@ def test_a_pick_that_misses_asks_for_another_example_until_one_is_recorded(clien
     recorded = client.post(f"{step_url}/examples", json={})
     assert recorded.status_code == 201, recorded.text
     assert client.get(step_url).json()["wants_example"] is False
+
+
+def test_an_object_dropped_after_the_pick_fails_the_next_step_and_stops_the_run(client, ready_robot,
+                                                                                demonstration_id):
+    """The lego slips out of the gripper (taken out of it here) while the arm carries it to the
+    bin: the replay must not report success, nor open the gripper over the bin as if it held it."""
+    robot = ready_robot
+    run = client.post(f"/api/demonstrations/{demonstration_id}/replay",
+                      json={"speed": 0.3, "controllers": {}}).json()
+    deadline = time.monotonic() + 60
+    while client.get(f"/api/replays/{run['id']}").json()["current_index"] != 2:  # carrying it to the bin
+        assert time.monotonic() < deadline, client.get(f"/api/replays/{run['id']}").json()
+        time.sleep(0.002)
+    robot.set_object_pose("lego", (0.55, 0.25, 0.05))
+    done = wait_finished(client, run["id"])
+    assert done["status"] == "failed"
+    pick, carry = done["results"][1], done["results"][-1]
+    assert pick["outcome"] == "succeeded" and pick["holding_object"] == "lego"
+    assert carry["outcome"] == "dropped" and "lego was dropped" in carry["error"]
+    assert len(done["results"]) in (3, 4) and "dropped" in done["error"]
+    assert not lego_in_bin(robot)

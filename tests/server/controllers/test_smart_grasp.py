@@ -5,6 +5,8 @@ training through the product's training-run code, then replays with the object m
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import threading
 import time
 
@@ -29,6 +31,7 @@ from server.geometry import (
     turned_about_approach,
 )
 from sim_backend.robot import Pose
+from sim_backend.sim_panda import SimPanda, SimPandaConfig
 from workers.graspnet import GraspNet, prepare_for_inference
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
@@ -133,6 +136,32 @@ def test_a_pick_step_without_a_model_falls_back_to_cartesian_and_says_so(cell):
     assert result.controller == "cartesian"
     assert result.details["fallback_from"] == "smart_grasp"
     assert f"pick step {pick_id} has no trained model" in result.details["fallback_reason"]
+
+
+def test_in_real_time_under_a_cpu_hog_the_servo_still_converges_and_reports_its_loop_rate(cell):
+    """Three processes spin on the two cores while the servo runs on a real-time simulator: each
+    iteration's frame and network take longer, which may cost the servo speed but not success
+    (its budget is iterations, not robot time that the computing used up)."""
+    demonstration_id, pick_id, hover = cell.demo
+    robot = SimPanda(SimPandaConfig(realtime=True, scene_preset="empty"))
+    robot.connect()
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(3)]
+    try:
+        robot.add_object(OBJECT, name=OBJECT, position=(0.53, -0.03), yaw=cell.demonstrated_yaw + 0.6)
+        robot.wait(0.5)
+        assert robot.move_to_pose(hover).completed
+        steps = _steps(cell, pick_id, hover)
+        controller = cell.replays.engine.registry.get("smart_grasp")
+        result = controller.execute(StepContext(robot=robot, step=steps[1], steps=steps))
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+        robot.disconnect()
+    servo = result.details["servo"]
+    assert servo["status"] == "converged", servo
+    assert result.outcome is Outcome.SUCCEEDED and result.holding_object == OBJECT
+    assert 0 < servo["loop_hz"] <= 1 / controller.config.period_s + 1e-6 and servo["compute_ms"] > 0
 
 
 def test_the_live_view_shows_the_last_servo_iteration(cell):
