@@ -70,6 +70,23 @@ OBJECT_LIBRARY: dict[str, ObjectSpec] = {
     ]
 }
 
+OWN_OBJECTS = Path(__file__).parent / "objects"
+HELD_OUT_OBJECTS = {
+    "mug_blue": "blue mug with a handle (held-out set)",
+    "tape_roll": "roll of tape, a ring 6 cm across (held-out set)",
+    "dispenser": "soap dispenser with a pump and nozzle (held-out set)",
+    "screwdriver": "screwdriver lying down, red handle (held-out set)",
+    "stapler": "stapler, 15 cm long (held-out set)",
+    "marker": "marker with a green cap (held-out set)",
+    "wire_clipper": "wire clipper, yellow grips (held-out set)",
+    "can": "standing can with a red label (held-out set; round)",
+    "puck": "dark puck with an orange ring on top (held-out set; round)",
+}
+"""Objects no controller, network or threshold is tuned on (``sim_backend/objects/make_heldout.py``
+built them once): generality is judged on them, reported apart from the bench's objects."""
+OBJECT_LIBRARY.update({name: ObjectSpec(name, str(OWN_OBJECTS / f"{name}.urdf"), 1.0, description=description)
+                       for name, description in HELD_OUT_OBJECTS.items()})
+
 # Presets: lists of (library name, x, y, yaw) placed on the table.
 PRESETS: dict[str, list[tuple[str, float, float, float]]] = {
     "empty": [],
@@ -77,7 +94,11 @@ PRESETS: dict[str, list[tuple[str, float, float, float]]] = {
     "single": [("lego", 0.5, 0.05, 0.0)],
     "all": [
         (name, 0.36 + 0.14 * (i % 3), -0.02 + 0.14 * (i // 3), 0.0)
-        for i, name in enumerate(OBJECT_LIBRARY)
+        for i, name in enumerate(n for n in OBJECT_LIBRARY if n not in HELD_OUT_OBJECTS)
+    ],
+    "heldout": [
+        (name, 0.36 + 0.14 * (i % 3), -0.02 + 0.14 * (i // 3), 0.0)
+        for i, name in enumerate(HELD_OUT_OBJECTS)
     ],
 }
 

@@ -249,7 +249,8 @@ def summarise(trials: list[dict]) -> dict:
 def run(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="cobot bench grasp", description=__doc__.split("\n\n")[0])
     parser.add_argument("--objects", default=",".join(DEFAULT_OBJECTS),
-                        help="comma-separated library objects (see GET /api/scene/library)")
+                        help="comma-separated library objects (see GET /api/scene/library); "
+                        "'heldout': the held-out set, never tuned on")
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--iterations", type=int, help="training iterations (default: the default config's)")
@@ -257,7 +258,10 @@ def run(argv: list[str]) -> int:
     parser.add_argument("--json", help="also write the results to this file")
     parser.add_argument("--markdown", help="also write the table to this file")
     args = parser.parse_args(argv)
-    objects = tuple(o for o in args.objects.split(",") if o)
+    from sim_backend.scene import HELD_OUT_OBJECTS
+
+    objects = tuple(name for o in args.objects.split(",") if o
+                    for name in (HELD_OUT_OBJECTS if o == "heldout" else (o,)))
     variants = tuple(v for v in args.variants.split(",") if v)
     if args.trials < 1 or not objects or not set(variants) <= set(VARIANTS):
         parser.error(f"need --trials >= 1, at least one object and variants among {', '.join(VARIANTS)}")
