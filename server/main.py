@@ -143,7 +143,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
             return None
         with database.read_session() as session:
             loaded = app.state.grasp_models.latest(session, step_id)
-        return None if loaded is None else GraspModel(loaded.model, loaded.run_id, loaded.iteration)
+        return None if loaded is None else loaded.for_controller()
 
     def has_model(kind: str, step_id: int) -> bool:
         """Whether the step has a checkpoint of ``kind``, for the controllers' declared needs."""

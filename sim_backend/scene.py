@@ -84,6 +84,8 @@ HELD_OUT_OBJECTS = {
 }
 """Objects no controller, network or threshold is tuned on (``sim_backend/objects/make_heldout.py``
 built them once): generality is judged on them, reported apart from the bench's objects."""
+OBJECT_LIBRARY["spool"] = ObjectSpec("spool", str(OWN_OBJECTS / "spool.urdf"), 1.0,
+                                     description="purple spool 5.2 cm across with a white core (round)")
 OBJECT_LIBRARY.update({name: ObjectSpec(name, str(OWN_OBJECTS / f"{name}.urdf"), 1.0, description=description)
                        for name, description in HELD_OUT_OBJECTS.items()})
 

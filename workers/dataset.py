@@ -67,11 +67,12 @@ class SampleConfig(BaseModel):
                                 description="positives are rotated by up to this angle either way (rad)")
     symmetric_gripper: bool = Field(False, description="wrap rotations to [-pi/2, pi/2) before "
                                     "clamping the label (grasp after a half turn)")
-    symmetry: Literal["auto", 1, 2, 4] = Field("auto", description="the object's rotational "
-                                               "symmetry seen from above (2: looks the same after a "
-                                               "half turn, 4: after a quarter turn); labels wrap "
-                                               "modulo a turn over this. auto: measured on the "
-                                               "hover frame (object_symmetry)")
+    symmetry: Literal["auto", 0, 1, 2, 4] = Field("auto", description="the object's rotational "
+                                                  "symmetry seen from above (2: looks the same after a "
+                                                  "half turn, 4: after a quarter turn, 0: at every turn, "
+                                                  "a round object with no orientation to align to); "
+                                                  "labels wrap modulo a turn over this (0: all zero). "
+                                                  "auto: measured on the hover frame (object_symmetry)")
     positive_fraction: float = Field(0.5, gt=0.0, lt=1.0, description="share of positives per batch")
     other_demo_fraction: float = Field(0.25, ge=0.0, le=1.0, description="share of the negatives "
                                        "taken from other demonstrations' frames, when there are any")
@@ -119,7 +120,10 @@ class Samples(NamedTuple):
 def angle_label(theta: torch.Tensor, symmetric_gripper: bool = False, symmetry: int = 1) -> torch.Tensor:
     """The Phi label for a crop rotated by ``theta``: wrapped to [-pi, pi) (or [-pi/2, pi/2) for a
     symmetric gripper or an object that looks the same after a half turn, [-pi/4, pi/4) after a
-    quarter turn), then clamped to [-pi/4, pi/4]."""
+    quarter turn), then clamped to [-pi/4, pi/4]; 0 for a round object (``symmetry`` 0), which
+    looks the same at every turn."""
+    if symmetry == 0:
+        return torch.zeros_like(theta)
     order = max(symmetry, 2 if symmetric_gripper else 1)
     period = 2 * math.pi / order
     wrapped = theta - period * torch.floor((theta + period / 2) / period)
@@ -171,13 +175,79 @@ def rotation_similarity(frame: np.ndarray, angle_deg: float, radius: int = SYMME
     return best
 
 
+ROUND_TURNS_DEG = (25.0, 45.0)
+"""Turns that no polygon-like part (a square's, a hexagon's) survives: an object that looks the
+same after both is round."""
+ROUND_IOU = 0.88
+"""The object's silhouette overlaps itself turned by each of ``ROUND_TURNS_DEG`` at least this
+much (intersection over union) if it is round: a square's overlaps itself turned 45 deg by 0.71,
+a 2:1 bar's by less."""
+ROUND_APPEARANCE = 0.8
+"""And its look (the disc's correlation with itself turned) at least this much: a round part
+with an oriented print on it is not round."""
+
+
+def object_silhouette(frame: np.ndarray, radius: int = 110, colour_distance: float = 45.0) -> np.ndarray | None:
+    """A mask of the object at the centre of a hover frame: the connected region nearest the
+    centre whose colour differs from the table's (the median colour of a ring around the disc
+    of ``radius`` px); ``None`` if there is none, or it touches the disc's edge (the object is
+    larger than the view of it)."""
+    height, width = frame.shape[:2]
+    cy, cx = height // 2, width // 2
+    outer = min(radius + 30, cx, cy) - 1
+    if outer <= radius:
+        return None
+    ys, xs = np.mgrid[:height, :width]
+    distance = np.hypot(xs - cx, ys - cy)
+    table = np.median(frame[(distance > radius) & (distance < outer)].astype(np.float32), axis=0)
+    differs = (np.linalg.norm(frame.astype(np.float32) - table, axis=2) > colour_distance) & (distance < radius)
+    mask = cv2.morphologyEx(differs.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))
+    count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask)
+    if count < 2:
+        return None
+    nearest = 1 + int(np.argmin(np.hypot(centroids[1:, 0] - cx, centroids[1:, 1] - cy)))
+    region = labels == nearest
+    if stats[nearest, cv2.CC_STAT_AREA] < 50 or (region & (distance > radius - 3)).any():
+        return None
+    return cv2.morphologyEx(region.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((9, 9), np.uint8))  # fill holes' rims
+
+
+def silhouette_overlap(mask: np.ndarray, angle_deg: float) -> float:
+    """Intersection over union of a filled silhouette with itself turned about its centroid."""
+    filled = np.zeros_like(mask)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(filled, contours, -1, 1, thickness=-1)  # a ring's hole is part of its outline
+    moments = cv2.moments(filled, binaryImage=True)
+    centre = (moments["m10"] / moments["m00"], moments["m01"] / moments["m00"])
+    turned = cv2.warpAffine(filled, cv2.getRotationMatrix2D(centre, angle_deg, 1.0), filled.shape[::-1],
+                            flags=cv2.INTER_NEAREST)
+    union = np.count_nonzero(filled | turned)
+    return np.count_nonzero(filled & turned) / union if union else 0.0
+
+
+def is_round(frame: np.ndarray) -> bool:
+    """Whether the object at the centre of a hover frame looks the same at every turn: its
+    silhouette (not the table's grain around it, nor the perspective that shifts its top against
+    its base) overlaps itself turned, and so does its look."""
+    mask = object_silhouette(frame)
+    if mask is None:
+        return False
+    return all(silhouette_overlap(mask, turn) >= ROUND_IOU
+               and rotation_similarity(frame, turn) >= ROUND_APPEARANCE for turn in ROUND_TURNS_DEG)
+
+
 def object_symmetry(frame: np.ndarray, threshold: float = SYMMETRY_THRESHOLD) -> int:
-    """The rotational symmetry of the object at the centre of a hover frame: 4 if it looks the
-    same after a quarter turn (a square brick), 2 after a half turn (a bar), else 1. Where an
-    object looks the same at two angles, the network cannot tell them apart, and labels that
-    differ for the same picture only teach it an average of them. The whole disc is compared,
-    so a strongly textured table around a small object reads as no symmetry (1: the labels of
-    the paper, the safe side); configure ``symmetry`` then."""
+    """The rotational symmetry of the object at the centre of a hover frame: 0 if it looks the
+    same at every turn (a can, a ring: no orientation to align to; :func:`is_round`), 4 if after a
+    quarter turn (a
+    square brick), 2 after a half turn (a bar), else 1. Where an object looks the same at two
+    angles, the network cannot tell them apart, and labels that differ for the same picture only
+    teach it an average of them. The whole disc is compared, so a strongly textured table around
+    a small object reads as no symmetry (1: the labels of the paper, the safe side); configure
+    ``symmetry`` then."""
+    if is_round(frame):
+        return 0
     if rotation_similarity(frame, 180) < threshold:
         return 1
     return 4 if rotation_similarity(frame, 90) >= threshold else 2

@@ -83,7 +83,7 @@ class Workcell:
         def latest_model(step_id: int) -> GraspModel | None:
             with database.read_session() as session:
                 loaded = models.latest(session, step_id)
-            return None if loaded is None else GraspModel(loaded.model, loaded.run_id, loaded.iteration)
+            return None if loaded is None else loaded.for_controller()
 
         engine = ReplayEngine(service, default_registry(latest_model), defaults=DEFAULT_CONTROLLERS)
         return cls(robot, database, service, ReplayService(database, engine))

@@ -150,14 +150,15 @@ def near_any(point: tuple[float, float], others: Sequence[tuple[float, float]], 
 
 def find_object(model: GraspNet, rgb: np.ndarray, q_map: np.ndarray, min_quality: float = 0.3,
                 max_peaks: int = 4, avoid: Sequence[tuple[float, float]] = (),
-                avoid_radius: float = 48.0) -> tuple[float, float, list[float]] | None:
+                avoid_radius: float = 48.0, oriented: bool = True) -> tuple[float, float, list[float]] | None:
     """Where the demonstrated object is in a frame that may show others like it: of the heat
     map's peaks (cells at least as high as their eight neighbours, Q >= ``min_quality``, highest
     first), the one whose window, turned all the way round, reads a consistent turn
     (:func:`turn_candidates`; a look-alike's readings scatter), else the highest. Peaks within
     ``avoid_radius`` px of a point of ``avoid`` (places already refused) are passed over. Returns
     its position (x, y) and turn candidates, or ``None`` if nothing else in view scores
-    ``min_quality``."""
+    ``min_quality``. A model of a round object (``oriented`` false) reads no turn: the highest
+    peak, with no candidates."""
     padded = np.pad(q_map, 1, constant_values=-np.inf)
     neighbours = np.stack([padded[1 + dr:padded.shape[0] - 1 + dr, 1 + dc:padded.shape[1] - 1 + dc]
                            for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc])
@@ -169,6 +170,8 @@ def find_object(model: GraspNet, rgb: np.ndarray, q_map: np.ndarray, min_quality
     if not peaks:
         return None
     peaks = sorted(peaks, key=lambda rc: -q_map[rc[0], rc[1]])[:max_peaks]
+    if not oriented:
+        return (*cell_to_pixel(*plateau_centre(q_map, *peaks[0])), [])
     found = []
     for row, col in peaks:
         x, y = cell_to_pixel(*plateau_centre(q_map, row, col))

@@ -56,7 +56,22 @@ class ServoConfig:
     """Servoing ends when the object is this close to the image centre and to the demonstrated
     orientation (both speeds below the ones these errors command)."""
     min_quality: float = 0.3
-    """A frame whose best Q is below this does not show the object."""
+    """A frame whose best Q is below this does not show the object, unless the model's own
+    background level says a lower one will do (:attr:`quality_margin`)."""
+    quality_margin: float = 0.1
+    """A model's threshold is this far above the highest Q it gives its demonstration's hover
+    frame away from the object (what it says of the scene without the object), within
+    [``min_quality_floor``, ``min_quality``]: a model that is sure of the background also trusts
+    lower peaks (the object turned, or near the image's edge, where the perspective changes it)."""
+    min_quality_floor: float = 0.12
+    faint_iterations: int = 15
+    """A peak between half the threshold and the threshold, where the object was seen, is
+    approached for up to this many iterations (closer, the view of it changes) before the object
+    is declared lost."""
+    mirror_penalty: float = 0.5
+    """rad of turning a mirrored grasp (half a turn from the demonstration) must save to be chosen,
+    for an object that looks the same after half a turn; one that does not (a mug's handle) is
+    grasped mirrored only when the demonstrated side is out of the wrist's reach."""
     max_iterations: int = 80
     """Control iterations after which the search is given up (the step fails): 8 s of robot time
     at ``period_s`` on a free machine. A budget in iterations, not in time: in real time a busy CPU
@@ -120,13 +135,34 @@ class ServoView:
     """(vx, vy) m/s in the tool frame and omega rad/s about the approach axis."""
 
 
+MIRROR_LAST_RESORT = 4 * math.pi
+"""A penalty no turn the wrist can make saves: a mirrored grasp only when nothing else reaches."""
+
+
+def model_threshold(config: ServoConfig, background_q: float | None) -> float:
+    """The Q above which a model sees the object: ``background_q`` + the margin, within the floor
+    and ``min_quality`` (``min_quality`` for a model whose background is unknown)."""
+    if background_q is None:
+        return config.min_quality
+    return min(config.min_quality, max(config.min_quality_floor, background_q + config.quality_margin))
+
+
 class GraspServo:
     """The servo's state between frames: where the object was seen last, the planned turn, the
     iterations so far. One per servo (a new search starts a new one)."""
 
-    def __init__(self, model: GraspNet, config: ServoConfig, origin: Sequence[float]) -> None:
-        """``origin``: the end effector's orientation when the servo began (the plan's origin)."""
+    def __init__(self, model: GraspNet, config: ServoConfig, origin: Sequence[float], symmetry: int = 1,
+                 min_quality: float | None = None) -> None:
+        """``origin``: the end effector's orientation when the servo began (the plan's origin);
+        ``symmetry``: the object's, as the model was trained for it (0: round, no orientation to
+        align to: position only, at the demonstrated grasp angle); ``min_quality``: the model's
+        threshold (:func:`model_threshold`)."""
         self.model, self.config, self.origin = model, config, origin
+        self.symmetry = symmetry
+        self.min_quality = config.min_quality if min_quality is None else min_quality
+        self.mirror_penalty = config.mirror_penalty if symmetry >= 2 else MIRROR_LAST_RESORT
+        self.faint = 0
+        """Iterations in a row on a faint peak."""
         self.plan: TurnPlan | None = None
         self.planned_near_centre = False
         self.near: tuple[float, float] | None = None
@@ -142,28 +178,32 @@ class GraspServo:
         return self.plan is not None and self.plan.mirrored
 
     def update(self, observation: ServoObservation) -> Twist | Converged | Lost:
-        c, rgb = self.config, observation.rgb
+        c, rgb, threshold = self.config, observation.rgb, self.min_quality
         self.view = None
         reading, q_map, angle_map = read_frame(self.model, rgb, self.near)
         if self.near is not None and near_any((reading.x, reading.y), observation.avoided, c.avoid_radius_px):
             self.near, self.plan, self.planned_near_centre = None, None, False  # on a refused place: look again
         turned = turned_about_approach(self.origin, observation.ee_orientation)
-        if self.near is None and reading.q >= c.min_quality:
+        oriented = self.symmetry != 0
+        if self.near is None and reading.q >= threshold:
             # the first sight: of several look-alikes, the one that reads as the object
-            found = find_object(self.model, rgb, q_map, c.min_quality, avoid=observation.avoided,
-                                avoid_radius=c.avoid_radius_px)
+            found = find_object(self.model, rgb, q_map, threshold, avoid=observation.avoided,
+                                avoid_radius=c.avoid_radius_px, oriented=oriented)
             if found is None:
                 return Lost("nothing in view reads as the object but the places refused",
                             {"iterations": self.iterations, "q": reading.q})
             x, y, candidates = found
             reading, q_map, angle_map = read_frame(self.model, rgb, (x, y))
-            self.plan = plan_turn(candidates, observation.wrist, turned, c.wrist_margin)
-        elif reading.q >= c.min_quality and (self.plan is None or (
+            if oriented:
+                self.plan = plan_turn(candidates, observation.wrist, turned, c.wrist_margin, self.mirror_penalty)
+        elif oriented and reading.q >= threshold and (self.plan is None or (
                 not self.planned_near_centre and self.error_px <= c.choose_within_px)):
             self.planned_near_centre = self.error_px <= c.choose_within_px
-            candidates = turn_candidates(self.model, rgb, reading.x, reading.y, c.min_quality)
-            self.plan = plan_turn(candidates, observation.wrist, turned, c.wrist_margin) or self.plan
-        fine, turn = self._turn(reading, rgb, turned)
+            candidates = turn_candidates(self.model, rgb, reading.x, reading.y, threshold)
+            self.plan = (plan_turn(candidates, observation.wrist, turned, c.wrist_margin, self.mirror_penalty)
+                         or self.plan)
+        faint = reading.q < threshold
+        fine, turn = (True, 0.0) if faint or not oriented else self._turn(reading, rgb, turned)
         self.iterations += 1
         self.near = (reading.x, reading.y)
         height, width = rgb.shape[:2]
@@ -176,9 +216,12 @@ class GraspServo:
         # image right = EE +y, image down = EE -x
         vx, vy = (-ey / self.error_px * speed, ex / self.error_px * speed) if self.error_px > 1e-9 else (0.0, 0.0)
         self.view = ServoView(q_map, angle_map, reading, self.mirrored, turn, self.iterations, (vx, vy, omega))
-        if reading.q < c.min_quality:
-            return Lost(f"the object is not in view (best Q {reading.q:.2f} < {c.min_quality})",
-                        {"iterations": self.iterations, "q": reading.q})
+        self.faint = self.faint + 1 if faint else 0
+        if faint and (reading.q < threshold / 2 or self.faint > c.faint_iterations or converged):
+            return Lost(f"the object is not in view (best Q {reading.q:.2f} < {threshold:.2f})",
+                        {"iterations": self.iterations, "q": reading.q, "threshold": threshold})
+        if faint:  # a faint peak where the object may be: closer, the view of it changes
+            return Twist((vx, vy, 0.0), 0.0, "tool")
         if converged:
             return Converged({"iterations": self.iterations, "error_px": self.error_px, "phi": self.phi,
                               "mirrored": self.mirrored, "q": reading.q})
@@ -190,15 +233,14 @@ class GraspServo:
 
         Turning the end effector by +a about its approach axis turns the image content
         counter-clockwise by a: an object the network sees turned by phi needs -phi."""
-        c = self.config
         if self.plan is None:
             # no steady estimate yet: the network's reading at the object, unless saturated
             # (it may be half a turn off, and turning on it may run the wrist to its limit)
             return True, (-reading.phi if abs(reading.phi) < PHI_LIMIT - 0.1 else 0.0)
         remaining = self.plan.turn - turned
         fine = abs(remaining) <= FINE_TURN_RAD
-        if not (fine and reading.q >= c.min_quality):
+        if not (fine and reading.q >= self.min_quality):
             return fine, remaining
         offset = math.pi if self.plan.mirrored else 0.0  # a mirrored plan: half a turn from the demonstration
-        measured = fine_turn(self.model, rgb, reading.x, reading.y, remaining + offset, c.min_quality)
+        measured = fine_turn(self.model, rgb, reading.x, reading.y, remaining + offset, self.min_quality)
         return fine, (remaining if measured is None else wrap_angle(measured - offset))

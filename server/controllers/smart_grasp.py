@@ -40,7 +40,7 @@ from server.controllers.base import (
 )
 from server.controllers.depth import approach_clearance, project
 from server.controllers.grasp_perception import WRIST_JOINT, Reading
-from server.controllers.grasp_servo import GraspServo, ServoConfig, ServoObservation, ServoView
+from server.controllers.grasp_servo import GraspServo, ServoConfig, ServoObservation, ServoView, model_threshold
 from server.controllers.motion import CartesianController, error_outcome, finish_step
 from server.geometry import quaternion_conjugate, relative_target, rotate_vector
 from sim_backend.robot import MotionRefused, Pose, RobotError
@@ -52,6 +52,10 @@ class GraspModel(NamedTuple):
     model: GraspNet
     run_id: int
     iteration: int
+    symmetry: int = 1
+    """The object's rotational symmetry the model was trained for (0: round)."""
+    background_q: float | None = None
+    """The model's highest Q on its demonstration's hover frame away from the object."""
 
 
 ModelSource = Callable[[int], "GraspModel | None"]
@@ -143,7 +147,8 @@ class SmartGraspController(Controller):
             moved = robot.move_to_pose(hover, context.speed)  # e.g. a pick step replayed on its own
             if not moved.completed:
                 return finish_step(context, self.name, moved)
-        details: dict = {"model": {"run_id": model.run_id, "iteration": model.iteration}}
+        details: dict = {"model": {"run_id": model.run_id, "iteration": model.iteration, "symmetry": model.symmetry,
+                                   "threshold": round(model_threshold(self.config, model.background_q), 3)}}
         avoid: list[np.ndarray] = []  # places converged on and refused, base frame
         for _ in range(self.config.max_targets):
             search = self.servo(context, model, avoid)
@@ -219,7 +224,8 @@ class SmartGraspController(Controller):
         the final errors. The loop: observe, update, publish, command, wait one period."""
         c, robot = self.config, context.robot
         start = robot.get_state().time
-        law = GraspServo(model.model, c, origin=robot.get_state().ee_pose.orientation)
+        law = GraspServo(model.model, c, origin=robot.get_state().ee_pose.orientation, symmetry=model.symmetry,
+                         min_quality=model_threshold(c, model.background_q))
         rate = LoopRate()
         while True:
             if context.cancel.is_set():

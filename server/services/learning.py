@@ -18,20 +18,20 @@ import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any, Callable, Literal, Mapping
+from typing import Callable, Literal
 
 import cv2
 import numpy as np
 from sqlalchemy.orm import Session
 
-from server.db.database import Database
-from server.db.models import Step, TrainingRun
+from server.controllers import GraspModel
+from server.db.models import Step
 from server.errors import Conflict, InvalidRequest, NotFound, check_id
 from server.services import demonstrations as store
 from server.services import frames
 from server.services import training_runs as runs
 from server.services.training_kinds import check_trainable, load_training_data
-from workers.dataset import SampleGenerator, preview_grid
+from workers.dataset import SampleGenerator, object_symmetry, preview_grid
 from workers.graspnet import (CROP, GraspNet, Grasp, best_grasp, cell_to_pixel, heat_map, model_from_bytes,
                               prepare_for_inference)
 
@@ -49,6 +49,32 @@ class LoadedModel:
     iteration: int
     """The checkpoint's iteration (a run still training writes a newer one now and then)."""
     model: GraspNet
+    symmetry: int = 1
+    """The object's rotational symmetry the model was trained for (0: round, no orientation)."""
+    background_q: float | None = None
+    """The highest Q the model gives the demonstration's hover frame away from the object: what
+    it says of a scene without the object, the floor its threshold is set above."""
+
+    def for_controller(self) -> GraspModel:
+        return GraspModel(self.model, self.run_id, self.iteration, self.symmetry, self.background_q)
+
+
+BACKGROUND_MIN_OFFSET_PX = 48.0
+"""Cells whose window centre is farther than this from the hover frame's centre (along x or y)
+are background: beyond where training's positives (4 px shift) and their overlap reach."""
+
+
+def calibrate(model: GraspNet, hover: np.ndarray, configured_symmetry) -> tuple[int, float]:
+    """``(symmetry, background_q)`` of a model on its demonstration's hover frame: the symmetry
+    configured for its training, or measured as training measured it (auto); the highest Q away
+    from the object."""
+    symmetry = object_symmetry(hover) if configured_symmetry in (None, "auto") else int(configured_symmetry)
+    q_map, _ = heat_map(model, hover)
+    rows, cols = np.mgrid[:q_map.shape[0], :q_map.shape[1]]
+    x, y = cell_to_pixel(rows, cols)
+    height, width = hover.shape[:2]
+    away = np.maximum(np.abs(x - (width - 1) / 2), np.abs(y - (height - 1) / 2)) > BACKGROUND_MIN_OFFSET_PX
+    return symmetry, float(q_map[away].max()) if away.any() else 0.0
 
 
 class GraspModels:
@@ -78,13 +104,28 @@ class GraspModels:
         if stored is None:  # the run was deleted meanwhile
             return None
         iteration, weights = stored
-        loaded = LoadedModel(run_id, iteration, prepare_for_inference(model_from_bytes(weights)))
+        model = prepare_for_inference(model_from_bytes(weights))
+        loaded = LoadedModel(run_id, iteration, model, *self._calibration(session, step_id, run_id, model))
         with self._lock:
             self.loads += 1
             self._models[(step_id, run_id, iteration)] = loaded
             while len(self._models) > self.size:
                 self._models.popitem(last=False)
         return loaded
+
+    @staticmethod
+    def _calibration(session: Session, step_id: int, run_id: int, model: GraspNet) -> tuple:
+        """``(symmetry, background_q)`` on the step's hover frame, or ``()`` (the defaults) when
+        the step has none any more."""
+        step = session.get(Step, step_id)
+        try:
+            hover = check_trainable(session, step) if step is not None else None
+        except InvalidRequest:
+            hover = None
+        if hover is None:
+            return ()
+        config = runs.get_run(session, run_id).config or {}
+        return calibrate(model, frames.decode_png(hover.frame.png), config.get("samples", {}).get("symmetry"))
 
     def _get(self, key: tuple[int, int, int]) -> LoadedModel | None:
         with self._lock:

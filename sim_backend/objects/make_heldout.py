@@ -84,8 +84,17 @@ def objects() -> dict[str, tuple[float, list[str]]]:
     }
 
 
+def development_objects() -> dict[str, tuple[float, list[str]]]:
+    """Objects to develop and test with, not held out: a spool (round: a ring with a core)."""
+    ring = [_part(("box", 0.008, 0.013, 0.03), (0.022 * math.cos(a), 0.022 * math.sin(a), 0.015), (0, 0, a),
+                  (0.3, 0.25, 0.7, 1), f"flange{i}")
+            for i, a in enumerate(2 * math.pi * k / 12 for k in range(12))]
+    return {"spool": (0.06, ring + [_part(("cylinder", 0.011, 0.03), (0, 0, 0.015), rgba=(0.9, 0.9, 0.85, 1),
+                                          name="core")])}
+
+
 def main() -> None:
-    for name, (mass, parts) in objects().items():
+    for name, (mass, parts) in {**objects(), **development_objects()}.items():
         (HERE / f"{name}.urdf").write_text(urdf(name, mass, parts))
 
 

@@ -286,6 +286,11 @@ def test_object_symmetry_is_measured_on_the_hover_frame(hover):
     cv2.rectangle(square, (300, 220), (339, 259), (30, 160, 200), -1)   # looks the same a quarter turn on
     cv2.rectangle(bar, (270, 228), (369, 251), (30, 160, 200), -1)      # and a bar half a turn on
     assert object_symmetry(square) == 4 and object_symmetry(bar) == 2
+    ring, can = table.copy(), table.copy()
+    cv2.circle(ring, (320, 240), 30, (200, 200, 140), 10)   # a roll of tape: no orientation at all
+    cv2.circle(can, (320, 240), 32, (190, 40, 40), -1)
+    cv2.circle(can, (320, 240), 24, (160, 160, 165), -1)
+    assert object_symmetry(ring) == 0 and object_symmetry(can) == 0
     assert rotation_similarity(square[:130, :130], 90) <= 1.0  # a small frame is measured on a smaller disc
 
 
@@ -294,5 +299,6 @@ def test_labels_wrap_with_the_object_s_symmetry(hover):
     torch.testing.assert_close(angle_label(theta, symmetry=4), torch.tensor([0.3, 0.3, 0.3, -0.3]))
     torch.testing.assert_close(angle_label(theta, symmetry=2),
                                torch.tensor([0.3, -math.pi / 4, 0.3, -0.3]))
+    torch.testing.assert_close(angle_label(theta, symmetry=0), torch.zeros(4))  # round: nothing to align
     frame, _ = hover
     assert SampleGenerator([frame], config=SampleConfig(symmetry=2)).symmetry == 2
