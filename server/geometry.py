@@ -11,6 +11,9 @@ from sim_backend.robot import scaled_to_unit_length
 
 Quaternion = tuple[float, float, float, float]
 
+QUATERNION_TOLERANCE = 1e-3
+"""How far from 1 the norm of a quaternion said to be a unit one may be (``| |q| - 1 |``)."""
+
 
 def quaternion_multiply(a: Sequence[float], b: Sequence[float]) -> Quaternion:
     """The rotation ``a`` applied after ``b`` (Hamilton product ``a * b``)."""

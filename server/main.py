@@ -22,13 +22,13 @@ from typing import AsyncIterator
 import anyio
 from fastapi import FastAPI
 
+from server.api.errors import install_exception_handlers
 from server.api.routes import api_router
 from server.api.routes.ui import mount_frontend
+from server.api.schemas.robot import RobotStateOut
 from server.api.security import install_security
 from server.core.config import Settings
 from server.db.database import Database
-from server.errors import install_exception_handlers
-from server.schemas import RobotStateOut
 from server.services.events import EventBus, publish_robot_state
 from server.services.frames import ThumbnailCache
 from server.services.learning import GraspModels, TrainingService

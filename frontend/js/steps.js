@@ -7,7 +7,9 @@ import { $, actionButton, el, fmtVector, plural } from "./dom.js";
 import { attempt, say } from "./messages.js";
 import { emit, on, selectedStep, stepName, store } from "./store.js";
 
-const CONTROLLERS = ["default", "joint", "cartesian", "smart_grasp"];
+// The controllers a step may name, as the server lists them (GET /api/controllers: name,
+// description, the actions each runs, those it runs by default); empty until they are loaded.
+let controllers = [];
 
 const stepsUrl = (step) => `/api/demonstrations/${step.demonstration_id}/steps/${step.id}`;
 
@@ -112,9 +114,22 @@ function thumbnail(step) {
   return img;
 }
 
+async function loadControllers() {
+  const list = await attempt("Could not load the controllers", () => get("/api/controllers"));
+  if (!list) return;
+  controllers = list;
+  renderSteps();
+  select(store.selectedStepId); // the same step again: its mark on the new items
+}
+
 function controllerSelect(step) {
+  const named = controllers.map((c) => ({ value: c.name, textContent: c.name, title: c.description }));
+  if (step.controller && !controllers.some((c) => c.name === step.controller)) {
+    named.push({ value: step.controller, textContent: step.controller }); // until the list is loaded
+  }
   const select = el("select", { className: "controller", title: "Controller used to replay this step" },
-    ...CONTROLLERS.map((name) => el("option", { value: name, textContent: name })));
+    el("option", { value: "default", textContent: "default" }),
+    ...named.map((option) => el("option", option)));
   select.value = step.controller ?? "default";
   select.addEventListener("change", () => setController(step, select));
   return select;
@@ -282,5 +297,9 @@ export function installSteps() {
     "add-example": addExample,
     "delete-step": deleteStep,
   });
-  on("token", () => refreshDemo()); // the thumbnails' URLs carry the token
+  on("token", () => {
+    refreshDemo(); // the thumbnails' URLs carry the token
+    if (!controllers.length) loadControllers();
+  });
+  loadControllers();
 }

@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 from server.core.config import Settings
 from server.db.database import Database
 from server.errors import MAX_ID
+from server.services.replays import ReplayService
 from server.services.robot import RobotService
 from server.services.scene import SceneService
 
@@ -28,7 +29,7 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
-def get_replay_service(request: Request):
+def get_replay_service(request: Request) -> ReplayService:
     return request.app.state.replay_service
 
 
@@ -58,6 +59,7 @@ SessionDep = Annotated[Session, Depends(get_session)]
 ReadSessionDep = Annotated[Session, Depends(get_read_session)]
 RobotServiceDep = Annotated[RobotService, Depends(get_robot_service)]
 SceneServiceDep = Annotated[SceneService, Depends(get_scene_service)]
+ReplayServiceDep = Annotated[ReplayService, Depends(get_replay_service)]
 WaitQuery = Annotated[bool | None, Depends(wait_query)]
 # Paging and id filters of list endpoints, bounded like row ids (larger ones cannot bind).
 OffsetQuery = Annotated[int, Query(ge=0, le=MAX_ID, description="items to skip")]

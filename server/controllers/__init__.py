@@ -6,7 +6,6 @@ replays a pick step without one with the Cartesian controller, saying so in the 
 """
 
 from server.controllers.base import (
-    ACTIONS,
     Controller,
     ControllerRegistry,
     Outcome,
@@ -17,9 +16,7 @@ from server.controllers.base import (
 )
 from server.controllers.motion import CartesianController, JointController
 from server.controllers.smart_grasp import GraspModel, ModelSource, ServoConfig, SmartGraspController
-
-# Which controller runs a step when neither the run nor the step says otherwise.
-DEFAULT_CONTROLLERS = {"move": "joint", "pick": "smart_grasp", "place": "cartesian"}
+from server.core.vocabulary import ACTIONS, DEFAULT_CONTROLLERS
 
 
 def no_models(step_id: int) -> None:
@@ -28,6 +25,7 @@ def no_models(step_id: int) -> None:
 
 
 def default_registry(models: ModelSource = no_models, servo: ServoConfig | None = None) -> ControllerRegistry:
+    """Every controller of :data:`server.core.vocabulary.CONTROLLER_NAMES`."""
     registry = ControllerRegistry()
     registry.register(JointController())
     cartesian = registry.register(CartesianController())

@@ -16,8 +16,6 @@ from typing import Callable, ClassVar, Sequence
 
 from sim_backend.robot import Pose, Robot
 
-ACTIONS = ("move", "pick", "place")
-
 
 @dataclass(frozen=True)
 class StepTarget:

@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from server.core.vocabulary import ACTIONS, DEFAULT_CONTROLLERS
 from sim_backend.kinematics import Workspace
 from sim_backend.safety import SafetyLimits
 
@@ -60,8 +61,7 @@ class Settings(BaseSettings):
     """Upper bound on how often the wrist camera is rendered for streams."""
     events_state_hz: float = Field(20.0, ge=1.0, le=100.0)
     """How often the events WebSocket sends the robot state."""
-    default_controllers: dict[str, str] = Field(
-        default_factory=lambda: {"move": "joint", "pick": "smart_grasp", "place": "cartesian"})
+    default_controllers: dict[str, str] = Field(default_factory=lambda: dict(DEFAULT_CONTROLLERS))
     """Controller per action for steps that neither the run nor the step overrides, e.g.
     ``COBOT_DEFAULT_CONTROLLERS='{"move": "cartesian", "pick": "cartesian", "place": "cartesian"}'``."""
     workspace_lower: tuple[float, float, float] = Workspace().lower
@@ -91,7 +91,7 @@ class Settings(BaseSettings):
     @field_validator("default_controllers")
     @classmethod
     def _every_action_has_a_controller(cls, value: dict[str, str]) -> dict[str, str]:
-        actions = {"move", "pick", "place"}
+        actions = set(ACTIONS)
         if set(value) != actions:
             raise ValueError(f"give a controller for exactly the actions {sorted(actions)}, got {sorted(value)}")
         return value

@@ -26,7 +26,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-ACTIONS = ("move", "pick", "place")
+from server.core.vocabulary import ACTIONS
 
 # Stable constraint names, so that migrations are identical on SQLite and PostgreSQL.
 NAMING = {
@@ -86,7 +86,7 @@ class Step(Base):
     __tablename__ = "steps"
     __table_args__ = (
         UniqueConstraint("demonstration_id", "position", name="uq_steps_demonstration_position"),
-        CheckConstraint("action IN ('move', 'pick', 'place')", name="action"),
+        CheckConstraint(f"action IN ({', '.join(repr(a) for a in ACTIONS)})", name="action"),
         CheckConstraint("position >= 0", name="position_non_negative"),
     )
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import re
 from datetime import datetime
-from typing import Annotated, Literal
+from typing import Annotated
 
 from pydantic import (
     AfterValidator,
@@ -27,7 +27,9 @@ from pydantic import (
     model_validator,
 )
 
-from server.db.models import ACTIONS, as_utc
+from server.core.vocabulary import Action
+from server.db.models import as_utc
+from server.geometry import QUATERNION_TOLERANCE
 from server.services.frames import MAX_FRAME_PIXELS
 from sim_backend.kinematics import FINGER_MAX, JOINT_LOWER, JOINT_UPPER, Workspace
 
@@ -41,7 +43,6 @@ MAX_NAME_LENGTH = 200  # Demonstration.name is a String(200)
 MAX_DESCRIPTION_LENGTH = 10_000
 MAX_CONTROLLER_LENGTH = 40  # Step.controller is a String(40)
 
-QUATERNION_TOLERANCE = 1e-3  # | |q| - 1 |
 JOINT_TOLERANCE = 1e-3  # radians beyond JOINT_LOWER / JOINT_UPPER
 POSITION_TOLERANCE = 1e-3  # metres beyond the workspace box
 MAX_GRIPPER_WIDTH = 2 * FINGER_MAX
@@ -121,7 +122,7 @@ class ExampleEntry(ManifestModel):
 class StepEntry(ManifestModel):
     position: int = Field(ge=0)
     """Its place in the demonstration; must equal its index in ``steps``."""
-    action: Literal[ACTIONS]  # type: ignore[valid-type]
+    action: Action
     ee_position: Position
     ee_orientation: Orientation
     joint_positions: Joints

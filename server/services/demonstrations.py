@@ -24,20 +24,16 @@ import numpy as np
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session, selectinload
 
-from server.db.models import ACTIONS, Demonstration, Example, Step, utcnow
+from server.core.vocabulary import ACTIONS, CONTROLLER_ACTIONS, CONTROLLER_NAMES, controller_runs
+from server.db.models import Demonstration, Example, Step, utcnow
 from server.errors import MAX_ID, InvalidRequest, NotFound, check_id
+from server.geometry import QUATERNION_TOLERANCE
 from server.services import frames
 from sim_backend.kinematics import JOINT_LOWER, JOINT_UPPER, Workspace
 from sim_backend.robot import MotionRefused, Pose, RobotState
 
-CONTROLLER_NAMES = ("joint", "cartesian", "smart_grasp")
-"""Controllers a step may name as its override (``None`` runs the action's default)."""
-PICK_ONLY_CONTROLLERS = ("smart_grasp",)
-"""Controllers that grasp: they make sense on pick steps only."""
-
 PICK_NEEDS_HOVER = ("a pick step needs a step before it (its hover pose p_hover): record a hover "
                     "'move' step above the object first")
-QUATERNION_TOLERANCE = 1e-3
 _SHIFT = 1_000_000  # more than any demonstration's step count
 _PARKED = 3 * _SHIFT  # where a step being moved waits while the others shift
 
@@ -172,9 +168,9 @@ def check_controller(controller: str | None, action: str) -> str | None:
     if controller not in CONTROLLER_NAMES:
         raise InvalidRequest(f"unknown controller {controller!r}: use one of "
                              f"{', '.join(CONTROLLER_NAMES)} (or null for the action's default)")
-    if controller in PICK_ONLY_CONTROLLERS and action != "pick":
-        raise InvalidRequest(f"controller {controller!r} grasps, so it only runs pick steps; "
-                             f"this step is a {action!r} step")
+    if not controller_runs(controller, action):
+        raise InvalidRequest(f"controller {controller!r} only runs "
+                             f"{' and '.join(CONTROLLER_ACTIONS[controller])} steps; this step is a {action!r} step")
     return controller
 
 

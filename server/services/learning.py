@@ -33,7 +33,7 @@ from server.errors import Conflict, InvalidRequest, NotFound, check_id
 from server.services import demonstrations as store
 from server.services import frames
 from server.services.events import EventBus
-from server.training_schemas import TrainingRunOut
+from server.api.schemas.training import TrainingRunOut
 from workers import runs
 from workers.dataset import SampleGenerator, preview_grid
 from workers.graspnet import (CROP, GraspNet, Grasp, best_grasp, cell_to_pixel, heat_map, model_from_bytes,

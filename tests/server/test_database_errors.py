@@ -11,8 +11,8 @@ import pytest
 from fastapi import FastAPI
 from sqlalchemy.exc import IntegrityError, OperationalError
 
+from server.api.errors import install_exception_handlers
 from server.db.engine import database_unavailable
-from server.errors import install_exception_handlers
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient`")

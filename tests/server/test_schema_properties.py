@@ -4,10 +4,12 @@ training configs. Whatever comes in is either accepted in a consistent form or r
 
 from __future__ import annotations
 
+import ast
 import json
 import math
 import types
 import typing
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,9 +18,20 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel, ValidationError
 
-from server import demonstration_schemas, replay_schemas, schemas, training_schemas
-from server.geometry import quaternion_multiply, roll_pitch_yaw, rotation_matrix
-from server.services.demonstrations import QUATERNION_TOLERANCE
+from server.api.schemas import (
+    archive,
+    common,
+    controllers,
+    demonstrations,
+    health,
+    learning,
+    replays,
+    robot,
+    scene,
+    training,
+    viewer,
+)
+from server.geometry import QUATERNION_TOLERANCE, quaternion_multiply, roll_pitch_yaw, rotation_matrix
 from workers.dataset import CROP, SampleConfig
 from workers.training import TrainingConfig
 
@@ -32,9 +45,10 @@ JSON_LIKE = st.recursive(
     max_leaves=20)
 """What a JSON body can carry (NaN and infinity too: Python's json parses them)."""
 
+SCHEMA_MODULES = (archive, common, controllers, demonstrations, health, learning, replays, robot, scene,
+                  training, viewer)
 REQUEST_MODELS = sorted(
-    {model for module in (schemas, demonstration_schemas, replay_schemas, training_schemas)
-     for model in vars(module).values()
+    {model for module in SCHEMA_MODULES for model in vars(module).values()
      if isinstance(model, type) and issubclass(model, BaseModel) and model.__module__ == module.__name__
      and model.model_config.get("extra") == "forbid" and model.model_fields},
     key=lambda model: model.__name__)
@@ -53,8 +67,8 @@ def _parallel(a, b) -> bool:
 # -- quaternions ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("model, fields", [(schemas.MovePoseRequest, {"position": [0.5, 0.0, 0.3]}),
-                                           (schemas.ObjectPoseRequest, {"position": [0.5, 0.0]})])
+@pytest.mark.parametrize("model, fields", [(robot.MovePoseRequest, {"position": [0.5, 0.0, 0.3]}),
+                                           (scene.ObjectPoseRequest, {"position": [0.5, 0.0]})])
 @given(orientation=QUATERNIONS)
 def test_a_pose_quaternion_is_refused_or_scaled_to_unit_length(model, fields, orientation):
     norm = math.hypot(*orientation) if all(map(math.isfinite, orientation)) else math.nan
@@ -73,7 +87,7 @@ def test_a_pose_quaternion_is_refused_or_scaled_to_unit_length(model, fields, or
 def test_a_step_quaternion_must_be_unit_within_the_tolerance_and_is_normalized(orientation):
     finite = all(map(math.isfinite, orientation))
     try:
-        accepted = demonstration_schemas.StepUpdate(ee_orientation=orientation).ee_orientation
+        accepted = demonstrations.StepUpdate(ee_orientation=orientation).ee_orientation
     except ValidationError as error:
         assert not (finite and abs(math.hypot(*orientation) - 1.0) <= QUATERNION_TOLERANCE)
         assert all(e["loc"][0] == "ee_orientation" for e in error.errors())
@@ -123,6 +137,27 @@ def test_a_request_body_is_refused_naming_a_field_or_round_trips(model, data):
         return
     again = model.model_validate_json(parsed.model_dump_json(exclude_unset=True))
     assert again.model_dump() == parsed.model_dump()
+
+
+
+def test_every_request_body_has_the_one_strict_base():
+    assert REQUEST_MODELS
+    for model in REQUEST_MODELS:
+        assert issubclass(model, common.RequestModel), model
+
+
+def test_the_schemas_mirror_the_routes_and_import_nothing_from_the_services():
+    schemas_dir = Path(common.__file__).parent
+    routes = {path.stem for path in (schemas_dir.parent / "routes").glob("*.py")}
+    modules = {path.stem for path in schemas_dir.glob("*.py")} - {"__init__", "common"}
+    assert modules <= routes, modules - routes
+    assert modules == {module.__name__.rsplit(".", 1)[1] for module in SCHEMA_MODULES} - {"common"}
+    for path in schemas_dir.glob("*.py"):
+        imported = {node.module for node in ast.walk(ast.parse(path.read_text()))
+                    if isinstance(node, ast.ImportFrom) and node.module}
+        imported |= {alias.name for node in ast.walk(ast.parse(path.read_text()))
+                     if isinstance(node, ast.Import) for alias in node.names}
+        assert not {m for m in imported if m.startswith("server.services")}, path.name
 
 
 # -- training configs ----------------------------------------------------------------------------

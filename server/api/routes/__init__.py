@@ -3,7 +3,7 @@
 from fastapi import APIRouter
 
 from server.api.routes import archive
-from server.api.routes import camera, events, health, replays, robot, scene
+from server.api.routes import camera, controllers, events, health, replays, robot, scene
 from server.api.routes import demonstrations, frames, learning, training, viewer
 
 api_router = APIRouter(prefix="/api")
@@ -12,6 +12,7 @@ api_router.include_router(robot.router)
 api_router.include_router(camera.router)
 api_router.include_router(scene.router)
 api_router.include_router(events.router)
+api_router.include_router(controllers.router)
 api_router.include_router(replays.router)
 api_router.include_router(demonstrations.router)
 api_router.include_router(frames.router)

@@ -15,7 +15,7 @@ import anyio
 from fastapi import APIRouter, HTTPException, Request, Response, status
 
 from server.api.deps import DatabaseDep, ReadSessionDep
-from server.archive_schemas import ImportedDemonstrationOut
+from server.api.schemas.archive import ImportedDemonstrationOut
 from server.db.database import Database
 from server.db.models import Demonstration
 from server.errors import InvalidRequest

@@ -11,7 +11,7 @@ import logging
 from fastapi import APIRouter, Query, Request, Response, status
 
 from server.api.deps import ReadSessionDep, RobotServiceDep, SessionDep
-from server.demonstration_schemas import (
+from server.api.schemas.demonstrations import (
     AddedExampleOut,
     DemonstrationCreate,
     DemonstrationOut,
@@ -27,6 +27,7 @@ from server.demonstration_schemas import (
     StepOut,
     StepUpdate,
 )
+from server.core.vocabulary import GRIPPER_ACTIONS
 from server.errors import MAX_ID, Conflict, InvalidRequest
 from server.services import demonstrations as store
 from server.services.robot import RobotService
@@ -66,7 +67,8 @@ def list_demonstrations(
 ) -> DemonstrationPageOut:
     """Newest first, with their step counts."""
     page = store.list_demonstrations(session, offset, limit)
-    return DemonstrationPageOut(items=[DemonstrationSummaryOut.from_summary(s) for s in page.items],
+    return DemonstrationPageOut(items=[DemonstrationSummaryOut.from_demonstration(s.demonstration, s.step_count)
+                                       for s in page.items],
                                 total=page.total, offset=offset, limit=limit)
 
 
@@ -120,7 +122,7 @@ def record_step(demonstration_id: int, body: RecordStepRequest, session: Session
     if body.action == "pick" and position == 0:
         raise InvalidRequest(store.PICK_NEEDS_HOVER)
     store.check_controller(body.controller, body.action)
-    if body.action in ("pick", "place") and robot.estop_engaged:
+    if body.action in GRIPPER_ACTIONS and robot.estop_engaged:
         raise Conflict(f"the emergency stop is engaged, so a {body.action} step could not "
                        "move the gripper: clear it (POST /api/robot/estop/clear) first")
 
@@ -134,7 +136,7 @@ def record_step(demonstration_id: int, body: RecordStepRequest, session: Session
 
 
 def _gripper_after(robot: RobotService, action: str) -> GripperAfterOut:
-    gripper_action = {"pick": "close", "place": "open"}.get(action)
+    gripper_action = GRIPPER_ACTIONS.get(action)
     error = None
     if gripper_action is not None:
         try:

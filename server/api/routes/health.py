@@ -1,7 +1,7 @@
 from fastapi import APIRouter
 
 from server.api.deps import RobotServiceDep, SettingsDep
-from server.schemas import HealthOut
+from server.api.schemas.health import HealthOut
 from sim_backend.robot import RobotError
 
 router = APIRouter(tags=["health"])

@@ -11,7 +11,7 @@ from fastapi import APIRouter, Query, Request, Response
 from server.api.deps import ReadSessionDep, RobotServiceDep
 from server.errors import NotFound
 from server.services import frames, learning
-from server.training_schemas import GraspOut, HeatMapOut
+from server.api.schemas.learning import GraspOut, HeatMapOut
 from workers.graspnet import CROP, STRIDE, Grasp
 
 router = APIRouter(prefix="/demonstrations/{demonstration_id}/steps/{step_id}", tags=["training"])

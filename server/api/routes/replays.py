@@ -3,38 +3,15 @@ Progress and step results also go out on ``/api/events``."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from fastapi import APIRouter, status
 
-from fastapi import APIRouter, Depends, Request, status
-
-from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, get_replay_service
-from server.replay_schemas import (
-    ControllerOut,
-    ReplayRequest,
-    ReplayRunList,
-    ReplayRunOut,
-    StepReplayRequest,
-)
-from server.services.replays import ReplayService
+from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, ReplayServiceDep
+from server.api.schemas.replays import ReplayRequest, ReplayRunList, ReplayRunOut, StepReplayRequest
 
 router = APIRouter(tags=["replay"])
-ReplayServiceDep = Annotated[ReplayService, Depends(get_replay_service)]
 RESPONSES = {404: {"description": "unknown demonstration or step"},
              409: {"description": "the robot is busy, e-stopped, or the run is not running"},
              422: {"description": "empty demonstration, bad range, unknown controller"}}
-
-
-@router.get("/controllers", response_model=list[ControllerOut])
-def list_controllers(request: Request) -> list[ControllerOut]:
-    registry = request.app.state.controllers
-    return [ControllerOut(name=n, description=d) for n, d in registry.describe().items()]
-
-
-@router.get("/controllers/defaults", response_model=dict[str, str])
-def default_controllers(service: ReplayServiceDep) -> dict[str, str]:
-    """The controller each action uses when neither the run nor the step overrides it
-    (``COBOT_DEFAULT_CONTROLLERS``)."""
-    return service.engine.defaults
 
 
 @router.post("/demonstrations/{demonstration_id}/replay", response_model=ReplayRunOut,
@@ -58,7 +35,7 @@ def replay_step(demonstration_id: int, step_id: int, body: StepReplayRequest,
 def list_replays(service: ReplayServiceDep, demonstration_id: IdFilterQuery = None,
                  offset: OffsetQuery = 0, limit: LimitQuery = 50) -> ReplayRunList:
     rows, total = service.list(demonstration_id, offset, limit)
-    return ReplayRunList(items=[ReplayRunOut.from_row(r) for r in rows], total=total)
+    return ReplayRunList(items=[ReplayRunOut.from_row(r) for r in rows], total=total, offset=offset, limit=limit)
 
 
 @router.get("/replays/{run_id}", response_model=ReplayRunOut, responses={404: {"description": "unknown run"}})

@@ -11,7 +11,7 @@ from fastapi import APIRouter, HTTPException, Request, Response, status
 from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import RobotServiceDep, WaitQuery, resolve_wait
-from server.schemas import (
+from server.api.schemas.robot import (
     GripperRequest,
     HomeRequest,
     JogRequest,

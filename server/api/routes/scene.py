@@ -3,7 +3,7 @@
 from fastapi import APIRouter, Response, status
 
 from server.api.deps import SceneServiceDep
-from server.schemas import (
+from server.api.schemas.scene import (
     AddObjectRequest,
     LibraryEntryOut,
     LibraryOut,

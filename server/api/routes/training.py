@@ -9,7 +9,7 @@ from fastapi import APIRouter, Request, status
 from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, SessionDep
 from server.errors import Conflict, InvalidRequest, NotFound, check_id
 from server.services import demonstrations as store
-from server.training_schemas import TrainingRunList, TrainingRunOut, TrainRequest
+from server.api.schemas.training import TrainingRunList, TrainingRunOut, TrainRequest
 from workers import runs
 
 router = APIRouter(tags=["training"])

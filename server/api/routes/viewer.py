@@ -4,33 +4,15 @@ which demonstration it shows (the page says which one it has open)."""
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
-from pydantic import BaseModel, Field
 
 from server.api.deps import ReadSessionDep
+from server.api.schemas.viewer import ViewerDemonstrationIn, ViewerOut
 from server.db.models import Demonstration
-from server.errors import MAX_ID, NotFound
-from server.schemas import RequestModel
+from server.errors import NotFound
 
 router = APIRouter(prefix="/viewer", tags=["viewer"])
 
 OFF = "the 3D view is turned off (COBOT_VISER_ENABLED=false)"
-
-
-class ViewerOut(BaseModel):
-    enabled: bool = Field(description="whether the 3D view runs")
-    port: int | None = Field(description="its port on the server's host (open http://<host>:<port>/); "
-                                         "null while off")
-    reason: str | None = Field(description="why it is off (null while it runs)")
-    hand_guiding: bool = Field(description="whether dragging its gizmo moves the robot (off while the "
-                                           "API has a token: the 3D view cannot check it)")
-    demonstration_id: int | None = Field(description="the demonstration asked for (null: the one "
-                                                     "edited last is shown)")
-    shown_demonstration_id: int | None = Field(description="the demonstration whose steps it shows")
-
-
-class ViewerDemonstrationIn(RequestModel):
-    demonstration_id: int | None = Field(None, ge=1, le=MAX_ID,
-                                         description="the demonstration to show; null: the one edited last")
 
 
 def _status(request: Request) -> ViewerOut:

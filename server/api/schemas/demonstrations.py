@@ -1,37 +1,39 @@
-"""Request and response bodies of the demonstration, step, example and frame endpoints.
-
-As in :mod:`server.schemas`: every float of a request must be finite and unknown fields are
-rejected, each with a 422 that names the field.
-"""
+"""Request and response bodies of the demonstration, step and example endpoints
+(:mod:`server.api.routes.demonstrations`)."""
 
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from collections.abc import Mapping, Sequence
+from typing import Annotated, Protocol
 
 from pydantic import BaseModel, Field, FiniteFloat, StringConstraints, field_validator, model_validator
 
+from server.api.schemas.common import Page, RequestModel, UtcDatetime, Vector3
+from server.core.vocabulary import CONTROLLER_NAMES, Action, GripperAction
 from server.db.models import Demonstration, Example, Step
-from server.schemas import RequestModel, UtcDatetime, Vector3
-from server.services.demonstrations import (
-    CONTROLLER_NAMES,
-    QUATERNION_TOLERANCE,
-    DemonstrationDetail,
-    DemonstrationSummary,
-)
+from server.geometry import QUATERNION_TOLERANCE
 
 FRAMES_URL = "/api/frames"
 MAX_POSITION = 100_000  # far more steps than a demonstration has; keeps numbers sane
 
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)]
 Description = Annotated[str, StringConstraints(max_length=10_000)]
-Action = Literal["move", "pick", "place"]
 StepPosition = Annotated[int, Field(ge=0, le=MAX_POSITION, description="0-based place in the demonstration")]
 UnitQuaternion = Annotated[list[FiniteFloat], Field(
     min_length=4, max_length=4,
     description=f"unit quaternion (x, y, z, w); its norm must be 1 within {QUATERNION_TOLERANCE} "
                 "(it is normalized)")]
 Joints = Annotated[list[FiniteFloat], Field(min_length=7, max_length=7, description="radians")]
+
+
+class DemonstrationWithSteps(Protocol):
+    """A demonstration with its steps in order (``server.services.demonstrations.DemonstrationDetail``)."""
+
+    demonstration: Demonstration
+    steps: Sequence[Step]
+    example_counts: Mapping[int, int]
+    """Extra examples per step id (steps without any may be missing)."""
 
 
 def frame_url(frame_id: int | None) -> str | None:
@@ -74,7 +76,7 @@ class DemonstrationUpdate(RequestModel):
     description: Description | None = None
 
     @model_validator(mode="after")
-    def _no_nulls(self) -> "DemonstrationUpdate":
+    def _no_nulls(self) -> DemonstrationUpdate:
         for field in ("name", "description"):
             if field in self.model_fields_set and getattr(self, field) is None:
                 raise ValueError(f"{field} cannot be null (leave it out to keep it)")
@@ -111,7 +113,7 @@ class StepUpdate(RequestModel):
     _unit = field_validator("ee_orientation")(_normalize_quaternion)
 
     @model_validator(mode="after")
-    def _no_nulls(self) -> "StepUpdate":
+    def _no_nulls(self) -> StepUpdate:
         for field in ("action", "ee_position", "ee_orientation", "joint_positions"):
             if field in self.model_fields_set and getattr(self, field) is None:
                 raise ValueError(f"{field} cannot be null (leave it out to keep it)")
@@ -148,7 +150,7 @@ class StepOut(BaseModel):
     updated_at: UtcDatetime
 
     @classmethod
-    def from_step(cls, step: Step, example_count: int = 0) -> "StepOut":
+    def from_step(cls, step: Step, example_count: int = 0) -> StepOut:
         return cls(id=step.id, demonstration_id=step.demonstration_id, position=step.position,
                    action=step.action, controller=step.controller, ee_position=list(step.ee_position),
                    ee_orientation=list(step.ee_orientation), joint_positions=list(step.joint_positions),
@@ -160,7 +162,7 @@ class StepOut(BaseModel):
 
 
 class GripperAfterOut(BaseModel):
-    action: Literal["close", "open"] | None = Field(description="what recording did to the gripper")
+    action: GripperAction | None = Field(description="what recording did to the gripper")
     width: float | None = Field(description="metres, after the gripper action")
     holding_object: str | None = Field(description="what the gripper holds now")
     error: str | None = Field(None, description="why the gripper action failed (the step is recorded)")
@@ -184,31 +186,24 @@ class DemonstrationSummaryOut(BaseModel):
     updated_at: UtcDatetime
 
     @classmethod
-    def from_demonstration(cls, demonstration: Demonstration, step_count: int) -> "DemonstrationSummaryOut":
+    def from_demonstration(cls, demonstration: Demonstration, step_count: int) -> DemonstrationSummaryOut:
         return cls(id=demonstration.id, name=demonstration.name, description=demonstration.description,
                    step_count=step_count, created_at=demonstration.created_at,
                    updated_at=demonstration.updated_at)
-
-    @classmethod
-    def from_summary(cls, summary: DemonstrationSummary) -> "DemonstrationSummaryOut":
-        return cls.from_demonstration(summary.demonstration, summary.step_count)
 
 
 class DemonstrationOut(DemonstrationSummaryOut):
     steps: list[StepOut] = Field(description="in order of position")
 
     @classmethod
-    def from_detail(cls, detail: DemonstrationDetail) -> "DemonstrationOut":
+    def from_detail(cls, detail: DemonstrationWithSteps) -> DemonstrationOut:
         summary = DemonstrationSummaryOut.from_demonstration(detail.demonstration, len(detail.steps))
         return cls(**summary.model_dump(), steps=[
             StepOut.from_step(step, detail.example_counts.get(step.id, 0)) for step in detail.steps])
 
 
-class DemonstrationPageOut(BaseModel):
+class DemonstrationPageOut(Page[DemonstrationSummaryOut]):
     items: list[DemonstrationSummaryOut] = Field(description="newest first")
-    total: int = Field(description="demonstrations stored in all")
-    offset: int
-    limit: int
 
 
 class ExampleOut(BaseModel):
@@ -223,7 +218,7 @@ class ExampleOut(BaseModel):
     created_at: UtcDatetime
 
     @classmethod
-    def from_example(cls, example: Example) -> "ExampleOut":
+    def from_example(cls, example: Example) -> ExampleOut:
         return cls(id=example.id, step_id=example.step_id, ee_position=list(example.ee_position),
                    ee_orientation=list(example.ee_orientation),
                    joint_positions=list(example.joint_positions), frame_id=example.frame_id,

@@ -1,4 +1,5 @@
-"""Response bodies of the demonstration archive endpoints (export and import)."""
+"""Response bodies of the demonstration archive endpoints (:mod:`server.api.routes.archive`):
+export and import."""
 
 from __future__ import annotations
 

@@ -1,20 +1,16 @@
-"""Request and response models of the replay API."""
+"""Request and response bodies of the replay endpoints (:mod:`server.api.routes.replays`)."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
+from server.api.schemas.common import Page, RequestModel, UtcDatetime
 from server.db.models import ReplayRun
-from server.schemas import UtcDatetime
 
 
-class StrictModel(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-
-class ReplayRequest(StrictModel):
+class ReplayRequest(RequestModel):
     first: int | None = Field(None, ge=0, description="first step position (default 0)")
     last: int | None = Field(None, ge=0, description="last step position, inclusive (default: the last)")
     speed: float = Field(1.0, gt=0, le=1, description="fraction of the speed limits")
@@ -22,7 +18,7 @@ class ReplayRequest(StrictModel):
                                         description="step id -> controller, for this run only")
 
 
-class StepReplayRequest(StrictModel):
+class StepReplayRequest(RequestModel):
     speed: float = Field(1.0, gt=0, le=1)
     controller: str | None = Field(None, description="controller for this run (default: the step's)")
 
@@ -55,18 +51,12 @@ class ReplayRunOut(BaseModel):
     finished_at: UtcDatetime | None
 
     @classmethod
-    def from_row(cls, row: ReplayRun) -> "ReplayRunOut":
+    def from_row(cls, row: ReplayRun) -> ReplayRunOut:
         return cls(id=row.id, demonstration_id=row.demonstration_id, status=row.status, speed=row.speed,
                    step_indices=row.step_indices, controller_overrides=row.controller_overrides,
                    current_index=row.current_index, results=row.results, error=row.error,
                    created_at=row.created_at, finished_at=row.finished_at)
 
 
-class ReplayRunList(BaseModel):
-    items: list[ReplayRunOut]
-    total: int
-
-
-class ControllerOut(BaseModel):
-    name: str
-    description: str
+class ReplayRunList(Page[ReplayRunOut]):
+    items: list[ReplayRunOut] = Field(description="newest first")
