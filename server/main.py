@@ -46,16 +46,12 @@ from workers.queue import TrainingQueue
 log = logging.getLogger(__name__)
 
 
-def _warm_up_renderer(robot: Robot) -> threading.Thread | None:
+def _warm_up_renderer(robot: Robot) -> threading.Thread:
     """Start the camera's render process in the background, so that the first frame a user asks
     for does not wait seconds for it (nothing is rendered until someone asks)."""
-    start = getattr(robot, "start_renderer", None)
-    if start is None:
-        return None
-
     def run() -> None:
         try:
-            start()
+            robot.start_renderer()
         except Exception as exc:  # noqa: BLE001 - frame requests will report it again
             log.warning("the camera renderer did not start: %s", exc)
 

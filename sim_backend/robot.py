@@ -15,6 +15,13 @@ commands for servoing are the exception: they return at once). A backend runs
 at most one motion at a time: a second motion request while one runs raises :class:`RobotBusy`
 instead of blending the two. :meth:`Robot.stop` may be called from any thread at any time and is
 never blocked by a running motion.
+
+Besides the abstract methods every backend implements, :class:`Robot` declares a few *extras*
+with a default for a backend that lacks them (its configuration, whether it is connected or
+moving, whether its clock is real time, its camera renderer, the path of its last motion), and
+:class:`Kinematic` names what a backend that knows its forward kinematics offers. Callers use
+these, never ``getattr`` probes; the simulator's editable scene is
+:class:`sim_backend.scene.SimulatedScene`.
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ import abc
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -200,6 +207,45 @@ class Robot(abc.ABC):
     def capture_frame(self, include_depth: bool = True) -> CameraFrame:
         """Render or grab one wrist-camera frame (RGB, and depth unless not wanted)."""
 
+    # -- extras (defaults for a backend without them) ---------------------------------------
+    config: Any = None
+    """The backend's own configuration (e.g. :class:`~sim_backend.sim_panda.SimPandaConfig`),
+    ``None`` if it has none to show."""
+
+    @property
+    def connected(self) -> bool:
+        """Whether the backend is connected (:meth:`connect` called, :meth:`disconnect` not since).
+        Default: true (a backend that cannot tell is assumed to be)."""
+        return True
+
+    @property
+    def is_moving(self) -> bool:
+        """Whether a motion runs now, without taking a whole :meth:`get_state` snapshot where the
+        backend can tell more cheaply. Default: ``get_state().moving``."""
+        return self.get_state().moving
+
+    @property
+    def realtime(self) -> bool | None:
+        """Whether the backend's clock runs at wall-clock rate (a simulator may run faster);
+        ``None`` (the default) if the backend does not say."""
+        return None
+
+    @property
+    def renderer_name(self) -> str | None:
+        """The camera renderer in use (``None`` until it runs, or if the backend has none to name)."""
+        return None
+
+    def start_renderer(self) -> None:
+        """Start the wrist camera's renderer now rather than at the first frame (it may take
+        seconds). Default: nothing to start."""
+        return None
+
+    def last_motion_path(self) -> list[tuple[float, tuple[float, float, float]]]:
+        """``(time, ee_position)`` samples of the latest (or running) motion, oldest first.
+        Default, for a backend that does not record it: one sample, where the end effector is now."""
+        state = self.get_state()
+        return [(state.time, state.ee_pose.position)]
+
     # -- convenience -----------------------------------------------------------------------
     def __enter__(self) -> "Robot":
         self.connect()
@@ -207,6 +253,15 @@ class Robot(abc.ABC):
 
     def __exit__(self, *exc) -> None:
         self.disconnect()
+
+
+@runtime_checkable
+class Kinematic(Protocol):
+    """A backend that computes its own forward kinematics (the simulated Panda does)."""
+
+    def forward_kinematics(self, joint_positions: Sequence[float]) -> Pose:
+        """The end-effector pose (base frame) at these 7 joint angles; nothing moves."""
+        ...
 
 
 def validate_finite(values: Sequence[float], what: str, length: int | None = None) -> list[float]:

@@ -19,6 +19,12 @@ What it enforces:
 
 The backend's own checks stay (defence in depth); bad values (NaN, wrong length) are refused
 here first, with a message that says what to fix.
+
+:class:`SafeRobot` offers only the :class:`~sim_backend.robot.Robot` interface, each method
+either checked (:data:`GUARDED`) or passed to the backend as it is (:data:`PASS_THROUGH`: nothing
+there moves the arm), and its own e-stop and limits. Nothing else of a backend shows through it:
+a motion method a backend adds later is not reachable through the server until it is written
+here with its checks.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from sim_backend.kinematics import JOINT_LOWER, JOINT_UPPER, READY_POSE, Workspa
 from sim_backend.robot import (
     CameraFrame,
     GripperResult,
+    Kinematic,
     MotionRefused,
     MotionResult,
     Pose,
@@ -49,6 +56,16 @@ from sim_backend.robot import (
 T = TypeVar("T")
 
 MAX_GRIPPER_WIDTH = 0.08  # metres, both fingers
+
+GUARDED = frozenset({"move_to_joints", "move_to_pose", "set_ee_velocity", "open_gripper", "close_gripper"})
+"""The motion commands of :class:`Robot`: :class:`SafeRobot` checks them against its limits and
+the e-stop latch before the backend sees them."""
+PASS_THROUGH = frozenset({
+    "connect", "disconnect", "get_state", "wait", "wait_until_idle", "stop", "capture_frame",
+    "config", "connected", "is_moving", "realtime", "renderer_name", "start_renderer", "last_motion_path",
+})
+"""What else of :class:`Robot` :class:`SafeRobot` hands to the backend unchecked: state, waits,
+the camera, the extras, and :meth:`~Robot.stop` (which halts the arm, never moves it)."""
 
 
 class EStopEngaged(RobotBusy):
@@ -96,8 +113,10 @@ class SafetyLimits:
 
 
 class SafeRobot(Robot):
-    """``backend`` behind :class:`SafetyLimits` and an emergency-stop latch. Anything that is not
-    a motion (scene edits, statistics, the backend's configuration) passes straight through."""
+    """``backend`` behind :class:`SafetyLimits` and an emergency-stop latch. It has the
+    :class:`Robot` interface only (:data:`GUARDED` and :data:`PASS_THROUGH`), its own e-stop,
+    limits and :meth:`home`; whatever else a backend has (scene edits, statistics, a motion
+    method of its own) is not reachable through it."""
 
     def __init__(self, backend: Robot, limits: SafetyLimits | None = None,
                  forward_kinematics: Callable[[Sequence[float]], Pose] | None = None) -> None:
@@ -105,11 +124,6 @@ class SafeRobot(Robot):
         self.limits = limits or SafetyLimits()
         self._forward = forward_kinematics
         self._estop = threading.Event()
-
-    def __getattr__(self, name: str) -> Any:  # only for what this class does not define
-        if name == "backend":  # not set yet (e.g. while unpickling): no recursion
-            raise AttributeError(name)
-        return getattr(self.backend, name)
 
     # -- emergency stop ----------------------------------------------------------------------
     @property
@@ -156,9 +170,14 @@ class SafeRobot(Robot):
             raise MotionRefused(f"{what} leaves the workspace: {workspace.describe_violation(position)}")
 
     def forward_kinematics(self, joint_positions: Sequence[float]) -> Pose:
+        """The end-effector pose at ``joint_positions``, as the joint-path check computes it
+        (the ``forward_kinematics`` given, else the backend's own: :class:`Kinematic`)."""
         if self._forward is not None:
             return self._forward(joint_positions)
-        return self.backend.forward_kinematics(joint_positions)  # type: ignore[attr-defined]
+        if not isinstance(self.backend, Kinematic):
+            raise TypeError(f"{type(self.backend).__name__} has no forward kinematics: give "
+                            "SafeRobot(forward_kinematics=...)")
+        return self.backend.forward_kinematics(joint_positions)
 
     def check_joint_path(self, start: Sequence[float], goal: Sequence[float]) -> None:
         """:class:`MotionRefused` if the end effector leaves the workspace anywhere on the
@@ -256,3 +275,29 @@ class SafeRobot(Robot):
     def capture_frame(self, include_depth: bool = True, **kwargs: Any) -> CameraFrame:
         return self.backend.capture_frame(include_depth=include_depth, **kwargs)
 
+    # -- the extras, passed through ----------------------------------------------------------
+    @property
+    def config(self) -> Any:  # type: ignore[override]
+        return self.backend.config
+
+    @property
+    def connected(self) -> bool:
+        return self.backend.connected
+
+    @property
+    def is_moving(self) -> bool:
+        return self.backend.is_moving
+
+    @property
+    def realtime(self) -> bool | None:
+        return self.backend.realtime
+
+    @property
+    def renderer_name(self) -> str | None:
+        return self.backend.renderer_name
+
+    def start_renderer(self) -> None:
+        self.backend.start_renderer()
+
+    def last_motion_path(self) -> list[tuple[float, tuple[float, float, float]]]:
+        return self.backend.last_motion_path()

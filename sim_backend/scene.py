@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 import pybullet as p
@@ -136,6 +136,23 @@ class ObjectInfo:
         # The fingers close along the EE y axis; align it with the object's narrower horizontal axis.
         yaw = self.yaw + (math.pi / 2 if self.size[0] < self.size[1] else 0.0)
         return (cx, cy, z), yaw
+
+
+@runtime_checkable
+class SimulatedScene(Protocol):
+    """What a robot backend with an editable scene offers (:class:`~sim_backend.sim_panda.SimPanda`
+    does; a real arm does not). Scene edits move objects, never the arm."""
+
+    def list_objects(self) -> list[ObjectInfo]: ...
+    def get_object(self, name: str) -> ObjectInfo: ...
+    def add_object(self, kind: str, name: str | None = None, position: Sequence[float] | None = None,
+                   yaw: float = 0.0, scale: float | None = None) -> ObjectInfo: ...
+    def remove_object(self, name: str) -> None: ...
+    def set_object_pose(self, name: str, position: Sequence[float], yaw: float | None = None,
+                        orientation: Sequence[float] | None = None) -> ObjectInfo: ...
+    def randomize_object(self, name: str, x_range=None, y_range=None, yaw_range=(-math.pi, math.pi),
+                         seed: int | None = None) -> ObjectInfo: ...
+    def reset_scene(self, preset: str = "default") -> list[ObjectInfo]: ...
 
 
 def resolve_urdf(urdf: str) -> str:

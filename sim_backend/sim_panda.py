@@ -604,6 +604,10 @@ class SimPanda(Robot):
     def is_moving(self) -> bool:
         return self._motion is not None
 
+    @property
+    def realtime(self) -> bool:
+        return self.config.realtime
+
     def stats(self) -> dict:
         """Clock figures: simulated time, wall time since connect, physics steps."""
         wall = time.perf_counter() - self._wall_start

@@ -25,6 +25,7 @@ from sim_backend.camera import WristCameraSpec
 from sim_backend.kinematics import PandaKinematics, Workspace
 from sim_backend.robot import (
     GripperResult,
+    Kinematic,
     MotionRefused,
     MotionResult,
     Pose,
@@ -100,8 +101,9 @@ class RobotService:
 
     def __init__(self, robot: Robot, camera_fps: float, limits: SafetyLimits | None = None) -> None:
         if not isinstance(robot, SafeRobot):
-            forward = getattr(robot, "forward_kinematics", None)
-            robot = SafeRobot(robot, limits, forward or (lambda q: self._solver().forward(q)))
+            forward = (robot.forward_kinematics if isinstance(robot, Kinematic)
+                       else lambda q: self._solver().forward(q))  # its own physics client, on first use
+            robot = SafeRobot(robot, limits, forward)
         self.robot: SafeRobot = robot
         self.camera = CameraStream(robot, camera_fps)
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cobot-motion")
@@ -125,11 +127,11 @@ class RobotService:
     # -- state -----------------------------------------------------------------------------
     @property
     def connected(self) -> bool:
-        return bool(getattr(self.robot, "connected", True))
+        return self.robot.connected
 
     @property
     def renderer_name(self) -> str | None:
-        return getattr(self.robot, "renderer_name", None)
+        return self.robot.renderer_name
 
     def state(self) -> RobotState:
         return self.robot.get_state()
@@ -139,8 +141,7 @@ class RobotService:
         return self._current
 
     def _robot_is_moving(self) -> bool:
-        moving = getattr(self.robot, "is_moving", None)
-        return bool(moving) if moving is not None else self.robot.get_state().moving
+        return self.robot.is_moving
 
     def _check_idle_locked(self) -> MotionRecord | None:
         current = self._current

@@ -3,27 +3,11 @@
 from __future__ import annotations
 
 import math
-from typing import Protocol, Sequence, runtime_checkable
+from typing import Sequence
 
 from server.errors import Conflict, InvalidRequest, NotSupported
 from sim_backend.robot import Robot, UnknownObject
-from sim_backend.scene import OBJECT_LIBRARY, PRESETS, ObjectInfo, ObjectSpec
-
-
-@runtime_checkable
-class SimulatedScene(Protocol):
-    """What a robot backend with an editable scene offers (``SimPanda`` does)."""
-
-    def list_objects(self) -> list[ObjectInfo]: ...
-    def get_object(self, name: str) -> ObjectInfo: ...
-    def add_object(self, kind: str, name: str | None = None, position: Sequence[float] | None = None,
-                   yaw: float = 0.0, scale: float | None = None) -> ObjectInfo: ...
-    def remove_object(self, name: str) -> None: ...
-    def set_object_pose(self, name: str, position: Sequence[float], yaw: float | None = None,
-                        orientation: Sequence[float] | None = None) -> ObjectInfo: ...
-    def randomize_object(self, name: str, x_range=None, y_range=None, yaw_range=(-math.pi, math.pi),
-                         seed: int | None = None) -> ObjectInfo: ...
-    def reset_scene(self, preset: str = "default") -> list[ObjectInfo]: ...
+from sim_backend.scene import OBJECT_LIBRARY, PRESETS, ObjectInfo, ObjectSpec, SimulatedScene
 
 
 class SceneService:

@@ -407,12 +407,7 @@ class Viewer:
         self._draw_path(points)
 
     def _collect_path(self) -> None:
-        recorded = getattr(self.robot_service.robot, "last_motion_path", None)
-        if callable(recorded):
-            samples = recorded()
-        else:
-            state = self.robot_service.state()
-            samples = [(state.time, state.ee_pose.position)]
+        samples = self.robot_service.robot.last_motion_path()
         points = self._path_points
         for t, position in samples:
             if t <= self._path_last_time:

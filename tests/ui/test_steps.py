@@ -105,3 +105,15 @@ def test_add_an_example_to_a_pick_step_by_button_and_by_keyboard(page, lab, pick
     page.locator(f"#steps li.step[data-id='{move_id}']").click(position={"x": 5, "y": 5})
     page.keyboard.press("x")  # not a pick step: the page says so, nothing is sent
     expect(page.locator("#messages .message.error").first).to_contain_text("is not a pick step")
+
+
+def test_a_steps_controller_choice_offers_the_controllers_the_server_lists(page, lab):
+    record_moves(lab, "controllers", 1)
+    listed = lab.ok(lab.api.get("/api/controllers"))
+    lab.open_demo(page, "controllers")
+    options = page.locator("#steps li.step select.controller option")
+    expect(options).to_have_text(["default", *[c["name"] for c in listed]])
+    for controller in listed:
+        option = page.locator(f"#steps li.step select.controller option[value='{controller['name']}']")
+        expect(option).to_have_attribute("title", controller["description"])
+    expect(page.locator("#steps li.step select.controller")).to_have_value("default")

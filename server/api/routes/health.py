@@ -16,7 +16,9 @@ def health(service: RobotServiceDep, settings: SettingsDep) -> HealthOut:
             sim_time = service.state().time
         except (RobotError, TimeoutError):
             pass
-    realtime = getattr(getattr(service.robot, "config", None), "realtime", settings.realtime)
+    realtime = service.robot.realtime
+    if realtime is None:  # the backend does not say: as configured
+        realtime = settings.realtime
     return HealthOut(status="ok" if sim_time is not None else "degraded",
                      robot_connected=service.connected, sim_time=sim_time,
                      renderer=service.renderer_name, realtime=realtime)

@@ -28,7 +28,7 @@ def plan(demonstration, indices=None, **kwargs) -> ReplayPlan:
                       **kwargs)
 
 
-def test_a_whole_replay_puts_the_object_in_the_bin_and_records_each_step(service, demonstration):
+def test_a_whole_replay_puts_the_object_in_the_bin_and_records_each_step(robot, service, demonstration):
     updates = []
     engine = ReplayEngine(service, default_registry(), on_update=lambda run: updates.append(run.status))
     run = engine.start(plan(demonstration))
@@ -39,7 +39,7 @@ def test_a_whole_replay_puts_the_object_in_the_bin_and_records_each_step(service
     assert run.results[1]["holding_object"] == OBJECT
     assert updates[-1] is ReplayStatus.SUCCEEDED
     service.robot.wait(1.0)
-    assert in_bin(service.robot, OBJECT)
+    assert in_bin(robot, OBJECT)  # the scene is the simulator's, not the guarded robot's
 
 
 def test_replaying_a_single_step_moves_only_that_step(service, demonstration):
