@@ -22,13 +22,13 @@ from typing import AsyncIterator
 import anyio
 from fastapi import FastAPI
 
+from server.api.errors import install_exception_handlers
 from server.api.routes import api_router
 from server.api.routes.ui import mount_frontend
+from server.api.schemas.robot import RobotStateOut
 from server.api.security import install_security
 from server.core.config import Settings
 from server.db.database import Database
-from server.errors import install_exception_handlers
-from server.schemas import RobotStateOut
 from server.services.events import EventBus, publish_robot_state
 from server.services.frames import ThumbnailCache
 from server.services.learning import GraspModels
@@ -48,16 +48,12 @@ from workers.consumer import TrainingConsumer
 log = logging.getLogger(__name__)
 
 
-def _warm_up_renderer(robot: Robot) -> threading.Thread | None:
+def _warm_up_renderer(robot: Robot) -> threading.Thread:
     """Start the camera's render process in the background, so that the first frame a user asks
     for does not wait seconds for it (nothing is rendered until someone asks)."""
-    start = getattr(robot, "start_renderer", None)
-    if start is None:
-        return None
-
     def run() -> None:
         try:
-            start()
+            robot.start_renderer()
         except Exception as exc:  # noqa: BLE001 - frame requests will report it again
             log.warning("the camera renderer did not start: %s", exc)
 

@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 from server.core.config import Settings
 from server.db.database import Database
 from server.errors import MAX_ID
+from server.services.replays import ReplayService
 from server.services.robot import RobotService
 from server.services.scene import SceneService
 from server.services.training import TrainingService
@@ -29,7 +30,7 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
-def get_replay_service(request: Request):
+def get_replay_service(request: Request) -> ReplayService:
     return request.app.state.replay_service
 
 
@@ -64,6 +65,7 @@ ReadSessionDep = Annotated[Session, Depends(get_read_session)]
 RobotServiceDep = Annotated[RobotService, Depends(get_robot_service)]
 SceneServiceDep = Annotated[SceneService, Depends(get_scene_service)]
 TrainingDep = Annotated[TrainingService, Depends(get_training_service)]
+ReplayServiceDep = Annotated[ReplayService, Depends(get_replay_service)]
 WaitQuery = Annotated[bool | None, Depends(wait_query)]
 # Paging and id filters of list endpoints, bounded like row ids (larger ones cannot bind).
 OffsetQuery = Annotated[int, Query(ge=0, le=MAX_ID, description="items to skip")]

@@ -26,11 +26,8 @@ import threading
 from dataclasses import dataclass, field
 from typing import Callable, ClassVar, Sequence
 
+from server.core.vocabulary import ACTIONS
 from sim_backend.robot import Pose, Robot
-
-ACTIONS = ("move", "pick", "place")
-CAMERA_CAPABILITIES = ("wrist_camera", "wrist_depth")
-"""What a robot's wrist camera may give: colour frames, and depth with them."""
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,7 @@ from server.controllers.depth import approach_clearance, project
 from server.controllers.grasp_perception import WRIST_JOINT, Reading
 from server.controllers.grasp_servo import GraspServo, ServoConfig, ServoObservation, ServoView, model_threshold
 from server.controllers.motion import CartesianController, error_outcome, finish_step
+from server.core.vocabulary import CONTROLLER_ACTIONS
 from server.geometry import quaternion_conjugate, relative_target, rotate_vector
 from sim_backend.robot import MotionRefused, Pose, RobotError
 from workers.graspnet import GraspNet
@@ -105,7 +106,7 @@ class SmartGraspController(Controller):
     description = ("closed-loop grasp with the step's GraspNet: servos over the object seen in the "
                    "wrist camera, then repeats the demonstrated approach and grasps; falls back to "
                    "Cartesian for a pick step without a trained model")
-    needs = Needs(actions=("pick",), wrist_camera=True, depth=True, model="graspnet", model_optional=True,
+    needs = Needs(actions=CONTROLLER_ACTIONS["smart_grasp"], wrist_camera=True, depth=True, model="graspnet", model_optional=True,
                   tool="parallel_gripper")
 
     def __init__(self, models: ModelSource, config: ServoConfig | None = None,
@@ -185,7 +186,7 @@ class SmartGraspController(Controller):
         when higher than ``max_palm_rise_m`` / ``max_finger_rise_m`` (the hand would come down
         on them). ``None`` when the robot has no camera model to read depth with."""
         robot = context.robot
-        camera = getattr(getattr(robot, "config", None), "camera", None)
+        camera = robot.camera_model
         if camera is None:
             return None
         frame = robot.capture_frame(include_depth=True)
@@ -204,7 +205,7 @@ class SmartGraspController(Controller):
     def _avoided_pixels(self, avoid: Sequence[np.ndarray], pose: Pose, rgb: np.ndarray,
                         robot) -> list[tuple[float, float]]:
         """Where the refused places (base frame) are in a frame taken at ``pose``."""
-        camera = getattr(getattr(robot, "config", None), "camera", None)
+        camera = robot.camera_model
         if camera is None or not avoid:
             return []
         height, width = rgb.shape[:2]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 from typing import Any, Mapping
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 from sqlalchemy.orm import Session
 
 from server.db.database import Database
@@ -24,7 +24,7 @@ from server.errors import InvalidRequest, check_id, describe_validation_errors
 from server.services import training_runs as runs
 from server.services.events import EventBus
 from server.services.training_kinds import DEFAULT_KIND, get_kind
-from server.training_schemas import TrainingRunOut
+from server.api.schemas.training import TrainingRunOut
 from workers.queue import TrainingQueue
 
 log = logging.getLogger(__name__)
@@ -42,13 +42,14 @@ class TrainingService:
         self.events = events
         self.auto_train = auto_train
 
-    def train(self, session: Session, step_id: int, config: Mapping[str, Any] | None = None,
+    def train(self, session: Session, step_id: int, config: BaseModel | Mapping[str, Any] | None = None,
               kind: str = DEFAULT_KIND) -> TrainingRun:
         """Queue a run on request. :class:`NotFound`, :class:`InvalidRequest` (the step cannot be
         trained so, a bad config or kind), :class:`Conflict` if the step has an active run of the
         kind: the operator decides, not us."""
         try:
-            config = get_kind(kind).config.model_validate(config or {})
+            model = get_kind(kind).config
+            config = config if isinstance(config, model) else model.model_validate(config or {})
         except ValidationError as exc:
             errors = [{**e, "loc": ("config", *e.get("loc", ()))} for e in exc.errors()]
             raise InvalidRequest(describe_validation_errors(errors)) from None

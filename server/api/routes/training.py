@@ -7,11 +7,13 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, status
+from fastapi.exceptions import RequestValidationError
+from pydantic import ValidationError
 
 from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, SessionDep, TrainingDep
 from server.services import demonstrations as store
+from server.api.schemas.training import TrainingKindOut, TrainingRunList, TrainingRunOut, TrainRequest
 from server.services.training_kinds import get_kind, kind_names
-from server.training_schemas import TrainingKindOut, TrainingRunList, TrainingRunOut, TrainRequest
 
 router = APIRouter(tags=["training"])
 RESPONSES = {404: {"description": "unknown demonstration, step or run"},
@@ -35,7 +37,11 @@ def train_step(demonstration_id: int, step_id: int, session: SessionDep, trainin
     store.get_step(session, demonstration_id, step_id)  # 404 unless the step is in the demonstration
     session.expunge_all()
     body = body or TrainRequest()
-    return TrainingRunOut.from_row(training.train(session, step_id, body.config, body.kind))
+    try:  # the kind's own config model: a bad field is named like any other of the body
+        config = get_kind(body.kind).config.model_validate(body.config or {})
+    except ValidationError as exc:
+        raise RequestValidationError([{**e, "loc": ("body", "config", *e["loc"])} for e in exc.errors()]) from None
+    return TrainingRunOut.from_row(training.train(session, step_id, config, body.kind))
 
 
 @router.get("/training-runs", response_model=TrainingRunList)
@@ -43,7 +49,7 @@ def list_training_runs(session: SessionDep, training: TrainingDep, step_id: IdFi
                        kind: Annotated[str | None, Query(max_length=32, description="only runs of this kind")] = None,
                        offset: OffsetQuery = 0, limit: LimitQuery = 50) -> TrainingRunList:
     rows, total = training.list(session, step_id, kind, offset, limit)
-    return TrainingRunList(items=[TrainingRunOut.from_row(r) for r in rows], total=total)
+    return TrainingRunList(items=[TrainingRunOut.from_row(r) for r in rows], total=total, offset=offset, limit=limit)
 
 
 @router.get("/training-runs/{run_id}", response_model=TrainingRunOut, responses={404: {"description": "unknown run"}})

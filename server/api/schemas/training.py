@@ -1,18 +1,16 @@
-"""Request and response models of the training API."""
+"""Request and response bodies of the training endpoints (:mod:`server.api.routes.training`)."""
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
+from server.api.schemas.common import Page, RequestModel, UtcDatetime
 from server.db.models import TrainingRun
-from server.schemas import UtcDatetime
 
 
-class TrainRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class TrainRequest(RequestModel):
     kind: str = Field("graspnet", min_length=1, max_length=32,
                       description="what to train (GET /api/training-kinds lists them): graspnet is "
                       "the Smart grasp controller's network")
@@ -46,7 +44,7 @@ class TrainingRunOut(BaseModel):
     finished_at: UtcDatetime | None
 
     @classmethod
-    def from_row(cls, run: TrainingRun) -> "TrainingRunOut":
+    def from_row(cls, run: TrainingRun) -> TrainingRunOut:
         return cls(id=run.id, step_id=run.step_id, kind=run.kind, status=run.status, iteration=run.iteration,
                    total_iterations=run.total_iterations,
                    progress=run.iteration / run.total_iterations if run.total_iterations else 0.0,
@@ -56,33 +54,5 @@ class TrainingRunOut(BaseModel):
                    created_at=run.created_at, started_at=run.started_at, finished_at=run.finished_at)
 
 
-class TrainingRunList(BaseModel):
-    items: list[TrainingRunOut]
-    total: int
-
-
-class GraspOut(BaseModel):
-    row: int
-    col: int
-    q: float = Field(description="grasp quality of the cell, in [0, 1]")
-    angle: float = Field(description="Phi, radians in [-pi/4, pi/4]: how far the object in the "
-                         "window appears turned counter-clockwise on the image from the demonstration")
-    x: float = Field(description="window centre in frame pixels (pixel centres at integers)")
-    y: float
-
-
-class HeatMapOut(BaseModel):
-    step_id: int
-    run_id: int = Field(description="the training run whose weights made the map")
-    iteration: int = Field(description="the iteration of its checkpoint")
-    source: Literal["live", "stored"]
-    frame_id: int | None = Field(description="the stored frame it was computed on (null: live)")
-    frame_width: int
-    frame_height: int
-    shape: tuple[int, int] = Field(description="(rows, cols) of the maps: 23 x 33 for 640x480")
-    window: int = Field(description="pixels per side of the window each cell stands for")
-    stride: int = Field(description="pixels between neighbouring cells; cell (r, c) is the window "
-                        "centred at x = stride c + (window - 1) / 2, y = stride r + (window - 1) / 2")
-    q_map: list[list[float]] = Field(description="grasp quality per cell, rows of cols")
-    angle_map: list[list[float]] = Field(description="Phi per cell, radians")
-    best: GraspOut = Field(description="the cell with the highest Q")
+class TrainingRunList(Page[TrainingRunOut]):
+    pass
