@@ -148,6 +148,8 @@ class ObjectInfo:
     center: tuple[float, float, float]
     """Centre of the geometry's box (not the URDF origin, which is offset for some meshes)."""
     description: str = ""
+    off_table: bool = False
+    """Its lowest point is below the table top, or its centre beyond the table's edge: it fell."""
 
     def top_down_grasp(self) -> tuple[tuple[float, float, float], float]:
         """An oracle grasp for scripts and tests: the grasp point (at the geometry's centre, not
@@ -167,6 +169,7 @@ class SimulatedScene(Protocol):
     does; a real arm does not). Scene edits move objects, never the arm."""
 
     def list_objects(self) -> list[ObjectInfo]: ...
+    def fixtures(self) -> list["Fixture"]: ...
     def get_object(self, name: str) -> ObjectInfo: ...
     def add_object(self, kind: str, name: str | None = None, position: Sequence[float] | None = None,
                    yaw: float = 0.0, scale: float | None = None) -> ObjectInfo: ...
@@ -176,6 +179,19 @@ class SimulatedScene(Protocol):
     def randomize_object(self, name: str, x_range=None, y_range=None, yaw_range=(-math.pi, math.pi),
                          seed: int | None = None) -> ObjectInfo: ...
     def reset_scene(self, preset: str = "default") -> list[ObjectInfo]: ...
+
+
+@dataclass(frozen=True)
+class Fixture:
+    """A fixed body of the workcell (the table, the bin), for scripts that plan around it."""
+
+    name: str
+    urdf: str
+    pose: Pose
+    """Pose of its URDF base frame (robot base frame)."""
+    aabb_min: tuple[float, float, float]
+    aabb_max: tuple[float, float, float]
+    """The box it fills, all its links, robot base frame, metres."""
 
 
 def resolve_urdf(urdf: str) -> str:
@@ -198,6 +214,7 @@ class Scene:
         self.static_bodies: list[VisualBody] = []
         self.version = 0
         """Bumped whenever a body is added or removed, so renderers know to rebuild."""
+        self._table: Fixture | None = None
 
     # -- construction ----------------------------------------------------------------------
     def build_static(self) -> None:
@@ -378,10 +395,32 @@ class Scene:
             size=size,  # type: ignore[arg-type]
             center=tuple(float(v) for v in center),  # type: ignore[arg-type]
             description=obj.spec.description,
+            off_table=self._off_table(lo, center),
         )
 
     def list(self) -> list[ObjectInfo]:
         return [self.info(name) for name in self.objects]
+
+    def fixtures(self) -> list[Fixture]:
+        """The fixed bodies: the table and the bin."""
+        result = []
+        for name, body, urdf in (("table", self.table_body, TABLE_URDF), ("bin", self.bin_body, BIN_URDF)):
+            pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            lo, hi = p.getAABB(body, -1, physicsClientId=self.client)
+            for link in range(p.getNumJoints(body, physicsClientId=self.client)):
+                link_lo, link_hi = p.getAABB(body, link, physicsClientId=self.client)
+                lo, hi = np.minimum(lo, link_lo), np.maximum(hi, link_hi)
+            result.append(Fixture(name, urdf, Pose(tuple(pos), tuple(orn)), tuple(float(v) for v in lo),
+                                  tuple(float(v) for v in hi)))
+        return result
+
+    def _off_table(self, lo: Sequence[float], center: Sequence[float]) -> bool:
+        if self._table is None:  # fixed: measured once
+            self._table = next(f for f in self.fixtures() if f.name == "table")
+        table = self._table
+        beyond = not (table.aabb_min[0] <= center[0] <= table.aabb_max[0]
+                      and table.aabb_min[1] <= center[1] <= table.aabb_max[1])
+        return beyond or lo[2] < TABLE_TOP - 0.01
 
     def name_of_body(self, body: int) -> str | None:
         for obj in self.objects.values():

@@ -64,7 +64,7 @@ from sim_backend.robot import (
     validate_finite,
     validate_twist,
 )
-from sim_backend.scene import ObjectInfo, Scene
+from sim_backend.scene import Fixture, ObjectInfo, Scene
 from sim_backend.trajectories import JointTrajectory, joint_trajectory, quaternion_angle, slerp
 
 log = logging.getLogger(__name__)
@@ -816,6 +816,9 @@ class SimPanda(Robot):
     # -- scene (simulator only) ------------------------------------------------------------
     def list_objects(self) -> list[ObjectInfo]:
         return self._call(self.scene.list)
+
+    def fixtures(self) -> list[Fixture]:
+        return self._call(self.scene.fixtures)
 
     def get_object(self, name: str) -> ObjectInfo:
         return self._call(lambda: self.scene.info(name))

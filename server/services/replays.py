@@ -30,9 +30,11 @@ class ReplayService:
     # -- starting --------------------------------------------------------------------------
     def start(self, demonstration_id: int, first: int | None = None, last: int | None = None,
               step_id: int | None = None, speed: float = 1.0,
-              controllers: dict[int, str] | None = None) -> ReplayRun:
+              controllers: dict[int, str] | None = None,
+              controllers_by_position: dict[int, str] | None = None) -> ReplayRun:
         """Replay steps ``first``..``last`` (positions, inclusive; default all) or only the step
-        ``step_id``; ``controllers`` maps step ids to controllers for this run only."""
+        ``step_id``; ``controllers`` maps step ids, ``controllers_by_position`` step positions, to
+        controllers for this run only."""
         check_id(demonstration_id, "demonstration")
         with self.database.read_session() as session:
             demonstration = session.get(Demonstration, demonstration_id)
@@ -59,6 +61,13 @@ class ReplayService:
                 raise InvalidRequest(f"controller override for step {sid}, which is not part of "
                                      f"demonstration {demonstration_id}")
             overrides[by_id[sid].index] = name
+        for position, name in (controllers_by_position or {}).items():
+            if not 0 <= position < len(steps):
+                raise InvalidRequest(f"controller override for step position {position}, but demonstration "
+                                     f"{demonstration_id} has positions 0..{len(steps) - 1}")
+            if overrides.setdefault(position, name) != name:
+                raise InvalidRequest(f"step position {position} is given two controllers, "
+                                     f"{overrides[position]!r} by id and {name!r} by position")
         plan = ReplayPlan(demonstration_id, steps, indices, speed, overrides)
 
         with self.database.transaction() as session:

@@ -7,7 +7,7 @@ from typing import Sequence
 
 from server.errors import Conflict, InvalidRequest, NotSupported
 from sim_backend.robot import Robot, UnknownObject
-from sim_backend.scene import OBJECT_LIBRARY, PRESETS, ObjectInfo, ObjectSpec, SimulatedScene
+from sim_backend.scene import OBJECT_LIBRARY, PRESETS, Fixture, ObjectInfo, ObjectSpec, SimulatedScene
 
 
 class SceneService:
@@ -30,6 +30,9 @@ class SceneService:
 
     def objects(self) -> list[ObjectInfo]:
         return self._scene.list_objects()
+
+    def fixtures(self) -> list[Fixture]:
+        return self._scene.fixtures()
 
     def add(self, kind: str, name: str | None, position: Sequence[float] | None, yaw: float) -> ObjectInfo:
         scene = self._scene

@@ -104,3 +104,20 @@ def test_mjpeg_stream_yields_decodable_frames_and_stops_rendering_when_closed(cl
     stopped_count = camera.frames_rendered
     time.sleep(0.5)
     assert camera.frames_rendered == stopped_count
+
+
+def test_the_camera_model_says_where_the_image_centre_looks(client):
+    """A scripting user can compute what the camera sees: the optical axis from the mount crosses
+    the approach axis at the convergence distance, and the intrinsics fit the frame's size."""
+    import math
+
+    import numpy as np
+
+    info = client.get("/api/camera/info").json()
+    assert (info["width"], info["height"]) == (640, 480)
+    assert info["fx"] == pytest.approx(info["height"] / 2 / math.tan(math.radians(info["vertical_fov_deg"]) / 2))
+    eye, axis = np.array(info["mount_position"]), np.array(info["optical_axis"])
+    t = -eye[0] / axis[0]  # where the optical axis meets the EE's approach (z) axis
+    assert eye[1] + t * axis[1] == pytest.approx(0.0, abs=1e-9)
+    assert eye[2] + t * axis[2] == pytest.approx(info["convergence_distance"], abs=1e-9)
+    assert np.dot(axis, info["image_up"]) == pytest.approx(0.0, abs=1e-9)

@@ -187,3 +187,17 @@ def test_an_object_dropped_after_the_pick_fails_the_next_step_and_stops_the_run(
     assert carry["outcome"] == "dropped" and "lego was dropped" in carry["error"]
     assert len(done["results"]) in (3, 4) and "dropped" in done["error"]
     assert not lego_in_bin(robot)
+
+
+def test_controller_overrides_by_step_position(client, ready_robot, demonstration_id):
+    steps = client.get(f"/api/demonstrations/{demonstration_id}").json()["steps"]
+    url = f"/api/demonstrations/{demonstration_id}/replay"
+    clash = client.post(url, json={"controllers": {str(steps[1]["id"]): "cartesian"},
+                                   "controllers_by_position": {"1": "joint"}})
+    assert clash.status_code == 422 and "two controllers" in clash.json()["detail"]
+    beyond = client.post(url, json={"controllers_by_position": {"9": "joint"}})
+    assert beyond.status_code == 422 and "positions 0..3" in beyond.json()["detail"]
+    run = client.post(url, json={"controllers_by_position": {"1": "cartesian", "3": "joint"}, "first": 0, "last": 3})
+    assert run.status_code == 202, run.text
+    done = wait_finished(client, run.json()["id"])
+    assert [r["controller"] for r in done["results"]] == ["joint", "cartesian", "joint", "joint"]

@@ -192,3 +192,19 @@ def test_reset_to_an_unknown_preset_is_422_and_keeps_the_scene(client):
     response = client.post("/api/scene/reset", json={"preset": "moon"})
     assert response.status_code == 422 and "default" in response.json()["detail"]
     assert names(client) == DEFAULT_NAMES
+
+
+def test_the_fixtures_and_an_object_off_the_table_are_reported(client, ready_robot):
+    fixtures = {f["name"]: f for f in client.get("/api/scene/fixtures").json()}
+    assert set(fixtures) == {"table", "bin"}
+    table, tray = fixtures["table"], fixtures["bin"]
+    assert table["aabb_max"][2] == pytest.approx(TABLE_TOP, abs=1e-3)
+    bx, by, _ = ready_robot.bin_center
+    assert tray["aabb_min"][0] < bx < tray["aabb_max"][0] and tray["aabb_min"][1] < by < tray["aabb_max"][1]
+    name = client.get("/api/scene/objects").json()[0]["name"]
+    assert not client.get("/api/scene/objects").json()[0]["off_table"]
+    ready_robot.set_object_pose(name, (1.4, 0.0, 0.3))  # beyond the table's far edge: it falls
+    ready_robot.wait(1.5)
+    fallen = next(o for o in client.get("/api/scene/objects").json() if o["name"] == name)
+    assert fallen["off_table"] and fallen["center"][2] < TABLE_TOP
+    client.post("/api/scene/reset", json={"preset": "default"})

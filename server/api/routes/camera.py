@@ -10,6 +10,8 @@ from fastapi import APIRouter, Query, Response
 from fastapi.responses import StreamingResponse
 
 from server.api.deps import RobotServiceDep
+from server.api.schemas.camera import CameraInfoOut
+from server.errors import NotSupported
 from server.services.camera import CameraStream
 
 router = APIRouter(prefix="/camera", tags=["camera"])
@@ -17,6 +19,16 @@ router = APIRouter(prefix="/camera", tags=["camera"])
 BOUNDARY = "frame"
 # A stream with no new frame for this long has lost its renderer: end it.
 STREAM_STALL_TIMEOUT = 15.0
+
+
+@router.get("/info", response_model=CameraInfoOut,
+            responses={501: {"description": "the robot does not know its camera's model"}})
+def camera_info(service: RobotServiceDep) -> CameraInfoOut:
+    """The wrist camera's intrinsics (pinhole, from its field of view) and its mount on the hand."""
+    spec = service.robot.camera_model
+    if spec is None:
+        raise NotSupported("this robot backend does not report its camera's model")
+    return CameraInfoOut.from_spec(spec)
 
 
 @router.get(

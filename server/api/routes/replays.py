@@ -18,7 +18,7 @@ RESPONSES = {404: {"description": "unknown demonstration or step"},
              status_code=status.HTTP_202_ACCEPTED, responses=RESPONSES)
 def replay_demonstration(demonstration_id: int, body: ReplayRequest, service: ReplayServiceDep) -> ReplayRunOut:
     run = service.start(demonstration_id, body.first, body.last, speed=body.speed,
-                        controllers=body.controllers)
+                        controllers=body.controllers, controllers_by_position=body.controllers_by_position)
     return ReplayRunOut.from_row(run)
 
 

@@ -5,6 +5,7 @@ from fastapi import APIRouter, Response, status
 from server.api.deps import SceneServiceDep
 from server.api.schemas.scene import (
     AddObjectRequest,
+    FixtureOut,
     LibraryEntryOut,
     LibraryOut,
     ObjectPoseRequest,
@@ -21,6 +22,12 @@ UNKNOWN_OBJECT = {404: {"description": "no object of that name (the message list
 @router.get("/objects", response_model=list[SceneObjectOut])
 def list_objects(scene: SceneServiceDep) -> list[SceneObjectOut]:
     return [SceneObjectOut.from_info(info) for info in scene.objects()]
+
+
+@router.get("/fixtures", response_model=list[FixtureOut])
+def list_fixtures(scene: SceneServiceDep) -> list[FixtureOut]:
+    """The fixed bodies a script plans around: the table (its top is ``aabb_max[2]``) and the bin."""
+    return [FixtureOut.from_fixture(f) for f in scene.fixtures()]
 
 
 @router.get("/library", response_model=LibraryOut)

@@ -16,6 +16,9 @@ class ReplayRequest(RequestModel):
     speed: float = Field(1.0, gt=0, le=1, description="fraction of the speed limits")
     controllers: dict[int, str] = Field(default_factory=dict,
                                         description="step id -> controller, for this run only")
+    controllers_by_position: dict[int, str] = Field(
+        default_factory=dict, description="step position (0-based, as first/last) -> controller, for this "
+        "run only; a step named in both by id and by position must get the same controller")
 
 
 class StepReplayRequest(RequestModel):

@@ -7,7 +7,7 @@ from typing import Annotated
 from pydantic import BaseModel, Field, FiniteFloat, field_validator, model_validator
 
 from server.api.schemas.common import Quaternion, Range, RequestModel, check_range, unit_quaternion
-from sim_backend.scene import ObjectInfo, ObjectSpec
+from sim_backend.scene import Fixture, ObjectInfo, ObjectSpec
 
 
 class SceneObjectOut(BaseModel):
@@ -21,13 +21,32 @@ class SceneObjectOut(BaseModel):
     size: list[float] = Field(description="extent along the object's own axes, metres")
     aabb_min: list[float]
     aabb_max: list[float]
+    off_table: bool = Field(description="its lowest point is below the table top or its centre beyond "
+                            "the table's edge: it fell, and no replay will find it")
 
     @classmethod
     def from_info(cls, info: ObjectInfo) -> SceneObjectOut:
         return cls(name=info.name, kind=info.kind, description=info.description,
                    position=list(info.pose.position), orientation=list(info.pose.orientation),
                    yaw=info.yaw, center=list(info.center), size=list(info.size),
-                   aabb_min=list(info.aabb_min), aabb_max=list(info.aabb_max))
+                   aabb_min=list(info.aabb_min), aabb_max=list(info.aabb_max), off_table=info.off_table)
+
+
+class FixtureOut(BaseModel):
+    """A fixed body of the workcell, robot base frame, metres."""
+
+    name: str = Field(description="table or bin")
+    urdf: str
+    position: list[float] = Field(description="URDF base frame position")
+    orientation: list[float] = Field(description="quaternion x, y, z, w")
+    aabb_min: list[float] = Field(description="the box it fills: lower corner")
+    aabb_max: list[float]
+
+    @classmethod
+    def from_fixture(cls, fixture: Fixture) -> FixtureOut:
+        return cls(name=fixture.name, urdf=fixture.urdf, position=list(fixture.pose.position),
+                   orientation=list(fixture.pose.orientation), aabb_min=list(fixture.aabb_min),
+                   aabb_max=list(fixture.aabb_max))
 
 
 class LibraryEntryOut(BaseModel):
