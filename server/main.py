@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import logging
 import threading
 from typing import AsyncIterator
@@ -36,7 +37,7 @@ from server.services import training_runs
 from server.services.training import TrainingService
 from server.controllers import GraspModel, default_registry
 from server.services.replay import ReplayEngine
-from server.services.replays import ReplayService
+from server.services.replays import HEARTBEAT_S, ReplayService
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
 from server.services.training_events import publish_training_progress
@@ -66,6 +67,21 @@ def _warm_up_renderer(robot: Robot) -> threading.Thread | None:
     return thread
 
 
+async def _watch_replays(replays: ReplayService, stale_after_s: float) -> None:
+    """The heartbeat of this server's active replay, and closing the replays of servers that died
+    (every half stale time)."""
+    every = min(HEARTBEAT_S, stale_after_s / 2)
+    rounds = max(1, round(stale_after_s / 2 / every))
+    for round_ in itertools.count(1):
+        await asyncio.sleep(every)
+        try:
+            await anyio.to_thread.run_sync(replays.heartbeat)
+            if round_ % rounds == 0:
+                await anyio.to_thread.run_sync(replays.close_interrupted)
+        except Exception:  # noqa: BLE001 - the database may be away; try again next round
+            log.warning("could not write the replay heartbeat or close interrupted replays", exc_info=True)
+
+
 def create_app(settings: Settings | None = None, robot: Robot | None = None) -> FastAPI:
     settings = settings or Settings()
     owned = robot is None
@@ -86,7 +102,9 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         app.state.scene_service = SceneService(active)
         engine = ReplayEngine(service, app.state.controllers, events=app.state.events,
                               defaults=settings.default_controllers, has_model=has_model)
-        app.state.replay_service = ReplayService(database, engine)
+        replays = ReplayService(database, engine, stale_after_s=settings.replay_stale_after_s)
+        app.state.replay_service = replays
+        await anyio.to_thread.run_sync(replays.close_interrupted)  # runs of a server that died
         warm_up = _warm_up_renderer(active) if owned else None
         viewer = None
         if settings.viser_enabled:  # the 3D view; a taken port leaves it off, not the server
@@ -100,6 +118,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
             lambda: RobotStateOut.of(service).model_dump(mode="json"),
             settings.events_state_hz))
         training_task = asyncio.create_task(publish_training_progress(app.state.events, database))
+        replay_watch = asyncio.create_task(_watch_replays(replays, settings.replay_stale_after_s))
         log.info("robot ready")
         consumer = None
         try:
@@ -114,6 +133,7 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
                 await anyio.to_thread.run_sync(viewer.stop)
             state_task.cancel()
             training_task.cancel()
+            replay_watch.cancel()
             if consumer is not None:
                 await anyio.to_thread.run_sync(consumer.stop)
             queue.close()

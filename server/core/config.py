@@ -45,6 +45,10 @@ class Settings(BaseSettings):
     training_nice: int = Field(10, ge=0, le=19)
     """Niceness of training processes: they get the CPU only when the robot, the camera and the
     API leave it (0: same priority as the server)."""
+    replay_stale_after_s: float = Field(10.0, ge=2.0, le=3600.0)
+    """A replay still running or paused whose server has not written its heartbeat for this long
+    is closed as ``interrupted`` (its server died; with several servers on one database). Runs of
+    a dead server process on this host are closed at once, at start-up."""
     auto_train: bool = True
     """Recording a pick step, or adding an example to one, queues a training run for it (one
     still active for the step is cancelled: it trains on out-of-date data). False: train only
@@ -84,6 +88,11 @@ class Settings(BaseSettings):
     """Browser origins of other sites allowed to call the API (CORS), e.g.
     ``COBOT_CORS_ORIGINS=http://hmi.local:3000,https://mes.example`` or a JSON list; empty (the
     default): only the server's own page."""
+    allowed_hosts: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    """Names by which browsers may reach the server (the ``Host`` header; others are refused:
+    DNS rebinding), e.g. ``COBOT_ALLOWED_HOSTS=cobot.lab,10.0.0.5``; ``*.lab`` for subdomains,
+    ``*`` for any. Empty (the default): ``host``, ``localhost``, ``127.0.0.1`` and ``::1``; any
+    name when ``host`` is every interface (``0.0.0.0``), where the API token is required."""
     max_body_bytes: int = Field(1024 * 1024, ge=1024, le=1024**3)
     """Largest request body accepted (413 beyond it); the archive import has its own, larger
     limit (``server.services.archive.MAX_ARCHIVE_BYTES``)."""
@@ -96,7 +105,7 @@ class Settings(BaseSettings):
             raise ValueError(f"give a controller for exactly the actions {sorted(actions)}, got {sorted(value)}")
         return value
 
-    @field_validator("cors_origins", mode="before")
+    @field_validator("cors_origins", "allowed_hosts", mode="before")
     @classmethod
     def _split_origins(cls, value: Any) -> Any:
         if isinstance(value, str):  # from the environment: a JSON list or comma-separated
@@ -113,6 +122,25 @@ class Settings(BaseSettings):
                 raise ValueError(f"{origin!r} is not an origin: give scheme://host[:port] without "
                                  "a path, e.g. http://10.0.0.5:8000")
         return origins
+
+    @field_validator("allowed_hosts")
+    @classmethod
+    def _check_hosts(cls, value: list[str]) -> list[str]:
+        hosts = [host.strip().lower().strip("[]") for host in value if host.strip()]
+        for host in hosts:
+            if not re.fullmatch(r"\*|(\*\.)?[a-z0-9_.:-]+", host):
+                raise ValueError(f"{host!r} is not a host name: give names or addresses without scheme "
+                                 "or port, e.g. cobot.lab,10.0.0.5 (or *.lab, or *)")
+        return hosts
+
+    @property
+    def host_names(self) -> list[str]:
+        """The ``Host`` names the server answers (:attr:`allowed_hosts` or its default)."""
+        if self.allowed_hosts:
+            return list(self.allowed_hosts)
+        if self.host in ("0.0.0.0", "::", ""):
+            return ["*"]
+        return list(dict.fromkeys([self.host.lower().strip("[]"), "localhost", "127.0.0.1", "::1"]))
 
     @field_validator("data_dir")
     @classmethod

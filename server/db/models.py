@@ -149,8 +149,16 @@ class ReplayRun(Base):
     results: Mapped[list[dict]] = mapped_column(JSON, default=list)
     current_index: Mapped[int | None] = mapped_column(Integer, nullable=True)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    server_id: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    """The server that runs (ran) it: host/pid/tag (:func:`server.services.replays.server_id`)."""
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    """Last sign of life of that server while the run was active, by the database's clock."""
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+
+REPLAY_ACTIVE_STATUSES = ("running", "paused")
+"""A replay in one of these is driven by its server; ``interrupted``: that server died."""
 
 
 RUN_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")

@@ -1,17 +1,60 @@
 """Replays in the database: start a replay of stored steps, keep its ReplayRun row up to date,
-list and read past runs."""
+list and read past runs, and close the runs of a server that died.
+
+A run's row names its server (:func:`server_id`: host, process, tag) and carries a heartbeat,
+written with every change and every :data:`HEARTBEAT_S` while the run is active. A run still
+``running`` or ``paused`` whose server is gone (a process of this host that no longer exists, or a
+heartbeat older than ``COBOT_REPLAY_STALE_AFTER_S``: a server elsewhere sharing the database) can
+never finish; :meth:`ReplayService.close_interrupted` marks it ``interrupted``, keeping the step it
+had reached (``current_index``) and its results. The server does so at start-up and then every
+half stale time. The robot of a dead server is not moving (its motion thread died with it); a
+restarted server starts with its robot stopped.
+"""
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+import logging
+import os
+import socket
+import uuid
+from datetime import datetime, timedelta, timezone
 
 from sqlalchemy import func, select, update
 
 from server.controllers import StepTarget
 from server.db.database import Database
-from server.db.models import Demonstration, ReplayRun, Step
+from server.db.models import REPLAY_ACTIVE_STATUSES, Demonstration, ReplayRun, Step, as_utc
 from server.errors import Conflict, InvalidRequest, NotFound, check_id
 from server.services.replay import ReplayEngine, ReplayPlan, ReplayRun as RunState
+from server.services.training_runs import database_now
+
+log = logging.getLogger(__name__)
+
+HEARTBEAT_S = 1.0
+"""How often the server writes the heartbeat of its active replay (at least)."""
+INTERRUPTED = "interrupted"
+
+
+def server_id() -> str:
+    """Who runs a replay: host, server process and a tag for this start."""
+    return f"{socket.gethostname()}/{os.getpid()}/{uuid.uuid4().hex[:6]}"
+
+
+def _process_gone(owner: str | None) -> bool:
+    """Whether ``owner`` (a :func:`server_id`) was a process of this host that no longer exists."""
+    host, _, rest = (owner or "").partition("/")
+    pid = rest.partition("/")[0]
+    if host != socket.gethostname() or not pid.isdigit():
+        return False
+    if int(pid) == os.getpid():
+        return False  # this process: it knows its own runs (they are not lost)
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # someone else's process: alive
+        return False
+    return False
 
 
 def step_target(step: Step) -> StepTarget:
@@ -21,9 +64,12 @@ def step_target(step: Step) -> StepTarget:
 
 
 class ReplayService:
-    def __init__(self, database: Database, engine: ReplayEngine) -> None:
+    def __init__(self, database: Database, engine: ReplayEngine, stale_after_s: float = 10.0) -> None:
         self.database = database
         self.engine = engine
+        self.server_id = server_id()
+        self.stale_after_s = stale_after_s
+        """A run of another server whose heartbeat is older than this lost its server."""
         engine.step_override = self.current_controller
         engine.on_update = self.store
 
@@ -63,6 +109,7 @@ class ReplayService:
 
         with self.database.transaction() as session:
             row = ReplayRun(demonstration_id=demonstration_id, status="running", speed=speed,
+                            server_id=self.server_id, heartbeat_at=database_now(session),
                             step_indices=indices,
                             controller_overrides={str(k): v for k, v in overrides.items()}, results=[])
             session.add(row)
@@ -92,7 +139,11 @@ class ReplayService:
             row = session.get(ReplayRun, run.run_id)
             if row is None:
                 return
+            if row.status == INTERRUPTED:  # closed by a server that took this one for dead
+                log.warning("replay %d was closed as interrupted; its state is no longer stored", run.run_id)
+                return
             row.status = run.status.value
+            row.heartbeat_at = database_now(session)
             row.results = list(run.results)
             missed = [r["step_id"] for r in run.results
                       if r["action"] == "pick" and r["outcome"] == "missed" and r["step_id"] is not None]
@@ -103,6 +154,42 @@ class ReplayService:
             row.error = run.error
             if run.finished_at is not None:
                 row.finished_at = datetime.fromtimestamp(run.finished_at, timezone.utc)
+
+    # -- servers that died ----------------------------------------------------------------
+    def heartbeat(self) -> None:
+        """Tell the other servers that this one still drives its active run."""
+        active = self.engine.active
+        if active is None or active.status.finished:
+            return
+        with self.database.transaction() as session:
+            session.execute(update(ReplayRun).where(
+                ReplayRun.id == active.run_id, ReplayRun.server_id == self.server_id,
+                ReplayRun.status.in_(REPLAY_ACTIVE_STATUSES)).values(heartbeat_at=database_now(session)))
+
+    def close_interrupted(self) -> list[int]:
+        """Mark ``interrupted`` the active runs whose server died (see the module's docstring);
+        their ids."""
+        closed = []
+        with self.database.transaction() as session:
+            now = database_now(session)
+            stale_before = now - timedelta(seconds=self.stale_after_s)
+            rows = session.scalars(select(ReplayRun).where(
+                ReplayRun.status.in_(REPLAY_ACTIVE_STATUSES),
+                (ReplayRun.server_id != self.server_id) | ReplayRun.server_id.is_(None))
+                .with_for_update()).all()
+            for row in rows:
+                stale = row.heartbeat_at is None or as_utc(row.heartbeat_at) < stale_before
+                if not (stale or _process_gone(row.server_id)):
+                    continue
+                reached = ("before its first step" if row.current_index is None
+                           else f"during step {row.current_index + 1}")
+                row.status, row.finished_at = INTERRUPTED, now
+                row.error = (f"the server running this replay stopped {reached} (it crashed, was killed, "
+                             "or lost the database); the robot was left stopped")
+                closed.append(row.id)
+        if closed:
+            log.warning("closed replays %s as interrupted: their server is gone", closed)
+        return closed
 
     # -- reading ---------------------------------------------------------------------------
     def get(self, run_id: int) -> ReplayRun:

@@ -99,3 +99,97 @@ def test_every_kind_of_acknowledged_write_survives_a_sigkill_and_the_database_st
                 assert client.get(step["frame_url"]).status_code == 200
     restarted.stop()
     assert sqlite_integrity_errors(database_file) == []
+
+
+def _start_a_slow_replay(client: httpx.Client) -> dict:
+    """A demonstration of three far-apart moves, replayed at 5 % speed in real time: it takes
+    long enough to be killed in its second step."""
+    demo = client.post("/api/demonstrations", json={"name": "slow replay"}).json()
+    for jogs in ([], [{"dx": 0.1, "dz": -0.1}] * 2, [{"dx": -0.1, "dz": 0.1}] * 2):
+        for jog in jogs:
+            moved = client.post("/api/robot/jog", json=jog)
+            assert moved.status_code == 200, moved.text
+        recorded = client.post(f"/api/demonstrations/{demo['id']}/steps", json={"action": "move"})
+        assert recorded.status_code == 201, recorded.text
+    run = client.post(f"/api/demonstrations/{demo['id']}/replay",
+                      json={"speed": 0.05, "controllers": {}})
+    assert run.status_code == 202, run.text
+    return run.json()
+
+
+def _wait_for_step(client: httpx.Client, run_id: int, index: int, timeout: float = 60) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        run = client.get(f"/api/replays/{run_id}").json()
+        assert run["status"] == "running", run
+        if run["current_index"] == index:
+            return run
+        time.sleep(0.05)
+    raise AssertionError(f"replay {run_id} did not reach step {index}")
+
+
+def _assert_closed_as_interrupted(client: httpx.Client, run_id: int, reached: dict) -> None:
+    run = client.get(f"/api/replays/{run_id}").json()
+    assert run["status"] == "interrupted", run
+    assert run["current_index"] == reached["current_index"] == 1  # the step it had reached
+    assert run["results"] == reached["results"]  # the first step's outcome is kept
+    assert run["finished_at"] is not None
+    assert "during step 2" in run["error"] and "robot was left stopped" in run["error"]
+    assert client.post(f"/api/replays/{run_id}/stop").status_code == 409  # finished, as it says
+    assert client.get("/api/robot/state").json()["moving"] is False
+
+
+def test_a_replay_running_when_the_server_is_killed_is_closed_as_interrupted_at_start_up(
+        live_server_factory):
+    server = live_server_factory()
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        run = _start_a_slow_replay(client)
+        reached = _wait_for_step(client, run["id"], 1)
+        server.kill()
+
+    restarted = live_server_factory()
+    with httpx.Client(base_url=restarted.url, timeout=30) as client:
+        _assert_closed_as_interrupted(client, run["id"], reached)
+
+
+def test_on_postgresql_too_and_a_live_servers_replay_is_left_alone(live_server_factory, postgres_url):
+    """Servers sharing a PostgreSQL database: a restarted one's start-up closes the killed one's
+    replay, not the (paused) replay of another live server."""
+    env = {"COBOT_DATABASE_URL": postgres_url, "COBOT_EMBEDDED_WORKER": "false"}
+    killed, alive = live_server_factory(**env), live_server_factory(**env)
+    with httpx.Client(base_url=killed.url, timeout=30) as client, \
+            httpx.Client(base_url=alive.url, timeout=30) as other:
+        run = _start_a_slow_replay(client)
+        reached = _wait_for_step(client, run["id"], 1)
+        running = _start_a_slow_replay(other)
+        assert other.post(f"/api/replays/{running['id']}/pause").status_code == 200
+        killed.kill()
+
+        restarted = live_server_factory(**env)
+        with httpx.Client(base_url=restarted.url, timeout=30) as client:
+            _assert_closed_as_interrupted(client, run["id"], reached)
+            assert client.get(f"/api/replays/{running['id']}").json()["status"] == "paused"
+        other.post(f"/api/replays/{running['id']}/stop")
+
+
+def test_a_replay_of_a_server_on_another_host_is_closed_once_its_heartbeat_is_stale(sqlite_url):
+    from datetime import UTC, datetime, timedelta
+    from types import SimpleNamespace
+
+    from server.db.database import Database
+    from server.db.models import ReplayRun
+    from server.services.replays import ReplayService
+
+    database = Database.open(sqlite_url)
+    try:
+        now = datetime.now(UTC)
+        with database.transaction() as session:
+            for heartbeat in (now - timedelta(seconds=60), now):
+                session.add(ReplayRun(status="running", speed=1.0, step_indices=[0, 1], current_index=0,
+                                      results=[], server_id="another-host/4242/abcdef",
+                                      heartbeat_at=heartbeat))
+        service = ReplayService(database, SimpleNamespace(active=None), stale_after_s=10)
+        assert service.close_interrupted() == [1]
+        assert [service.get(i).status for i in (1, 2)] == ["interrupted", "running"]
+    finally:
+        database.dispose()
