@@ -17,6 +17,9 @@ REDIS_URL = os.environ.get("COBOT_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 # The apps and servers of the tests start no 3D view (they would all want port 8080); the tests
 # of the view turn it on, on a free port (tests/server/test_viewer.py, tests/ui/test_viewer.py).
 os.environ.setdefault("COBOT_VISER_ENABLED", "false")
+# Starlette's TestClient sends "Host: testserver", which the server refuses by default
+# (COBOT_ALLOWED_HOSTS); the tests of that check set the hosts they test.
+os.environ.setdefault("COBOT_ALLOWED_HOSTS", "testserver,localhost,127.0.0.1,::1")
 
 
 @pytest.fixture(scope="session")

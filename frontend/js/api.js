@@ -29,6 +29,8 @@ export async function request(method, path, { json, body, contentType, as = "jso
     body = JSON.stringify(json);
   } else if (contentType) {
     headers["content-type"] = contentType;
+  } else if (method !== "GET") {
+    headers["content-type"] = "application/json"; // the server refuses other sites' "simple" requests
   }
   for (;;) {
     const sent = token();

@@ -14,6 +14,15 @@ middleware so that the same checks hold for HTTP and for the WebSocket ``/api/ev
   load and ask for the token.
 - **CORS** (``COBOT_CORS_ORIGINS``): no other site's page may call the API unless its origin is
   listed.
+- **Cross-site requests** (:class:`CrossSiteMiddleware`), token or not: a request whose ``Host``
+  is not one of the server's names (``COBOT_ALLOWED_HOSTS``; DNS rebinding) is refused with 400
+  (a WebSocket closed with 4400). A state-changing request under ``/api`` (POST, PUT, PATCH,
+  DELETE) from a browser (it sends ``Origin``) must come from the page's own origin or one in
+  ``COBOT_CORS_ORIGINS`` (403 otherwise; the events WebSocket is closed with 4403), and must
+  say its body is JSON (or, for the archive import, the archive's types); a body of any other
+  type is refused with 415 from anyone. A browser sends a cross-site POST of ``text/plain`` or a
+  form without asking (no CORS preflight), so without these any web page the operator opens could
+  drive the robot. Scripts (no ``Origin``) may still POST without a body.
 - **Body limits** (``COBOT_MAX_BODY_BYTES``): a larger request body is refused with 413, by its
   ``Content-Length`` before the route runs, or while it streams when it has none. Routes that
   take files (the archive import) have larger limits of their own.
@@ -134,6 +143,113 @@ class _RedactAccessTokens(logging.Filter):
 _REDACT_ACCESS_TOKENS = _RedactAccessTokens()  # one instance: adding it again is a no-op
 
 
+# -- cross-site requests ------------------------------------------------------------------------
+
+STATE_CHANGING = frozenset({"POST", "PUT", "PATCH", "DELETE"})
+JSON_TYPES = frozenset({"application/json"})
+WEBSOCKET_BAD_HOST = 4400
+WEBSOCKET_FORBIDDEN_ORIGIN = 4403
+"""Close codes of a WebSocket with a Host not the server's, or from another site's page."""
+
+
+def body_types() -> dict[str, frozenset[str]]:
+    """Paths whose bodies are not JSON, with the content types they take."""
+    return {f"{API_PREFIX}/demonstrations/import":
+            frozenset({"application/zip", "application/octet-stream", "multipart/form-data"})}
+
+
+def host_name(netloc: str) -> str:
+    """The host of ``host[:port]`` (``[v6]:port`` too), in lower case."""
+    netloc = netloc.strip().lower()
+    if netloc.startswith("["):
+        return netloc[1:].partition("]")[0]
+    return netloc.rpartition(":")[0] if netloc.count(":") == 1 else netloc
+
+
+def host_allowed(name: str, allowed: list[str]) -> bool:
+    """Whether ``name`` is one of ``allowed`` (``*``: any; ``*.example``: its subdomains)."""
+    for entry in allowed:
+        if entry == "*" or entry == name or (entry.startswith("*.") and name.endswith(entry[1:])):
+            return True
+    return False
+
+
+def origin_allowed(origin: str, host: str, cors_origins: list[str]) -> bool:
+    """Whether a browser's ``Origin`` is the page's own (the request's ``Host``) or configured."""
+    origin = origin.strip().lower().rstrip("/")
+    if origin in {o.lower() for o in cors_origins} or "*" in cors_origins:
+        return origin != "null"
+    scheme, sep, netloc = origin.partition("://")
+    if not sep or scheme not in ("http", "https"):
+        return False
+    default = {"http": ":80", "https": ":443"}[scheme]
+    return netloc.removesuffix(default) == host.strip().lower().removesuffix(default)
+
+
+class CrossSiteMiddleware:
+    """Refuses what another web site's page could send through the operator's browser: requests
+    for a ``Host`` not the server's, and state-changing ones from other origins or of types a
+    browser sends without a CORS preflight (see the module's docstring)."""
+
+    def __init__(self, app: ASGIApp, allowed_hosts: list[str], cors_origins: list[str]) -> None:
+        self.app = app
+        self.allowed_hosts = [h.lower() for h in allowed_hosts]
+        self.cors_origins = list(cors_origins)
+        self.body_types = body_types()
+
+    def _refusal(self, scope: Scope) -> tuple[int, str] | None:
+        headers = Headers(scope=scope)
+        host = headers.get("host")
+        if host is not None and not host_allowed(host_name(host), self.allowed_hosts):
+            return 400, (f"the Host {host!r} is not one of this server's names; a proxy or a name of "
+                         "its own must be listed in the server's COBOT_ALLOWED_HOSTS")
+        path = _route_path(scope)
+        if not (path == API_PREFIX or path.startswith(API_PREFIX + "/")):
+            return None
+        origin = headers.get("origin")
+        websocket = scope["type"] == "websocket"
+        if not websocket and scope.get("method") not in STATE_CHANGING:
+            return None
+        from_browser = origin is not None or "sec-fetch-site" in headers
+        if from_browser and (origin is None or not origin_allowed(origin, host or "", self.cors_origins)):
+            if origin is None and headers.get("sec-fetch-site") in ("same-origin", "none"):
+                pass  # a browser that sent no Origin, for a request of the page itself
+            else:
+                return 403, (f"requests from the page of {origin or 'another site'} may not change "
+                             "anything here: only the server's own page, or origins listed in the "
+                             "server's COBOT_CORS_ORIGINS")
+        if websocket:
+            return None
+        content_type = headers.get("content-type", "").partition(";")[0].strip().lower()
+        has_body = headers.get("content-length", "0") not in ("", "0") or "transfer-encoding" in headers
+        if not (has_body or from_browser):
+            return None  # a script's POST without a body
+        accepted = self.body_types.get(path, JSON_TYPES)
+        if content_type not in accepted and not (accepted is JSON_TYPES and content_type.endswith("+json")):
+            sent = f"'{content_type}'" if content_type else "no Content-Type"
+            return 415, (f"{scope['method']} {path} takes {' or '.join(sorted(accepted))} (sent: {sent}); "
+                         "send 'Content-Type: application/json' even without a body")
+        return None
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        refusal = self._refusal(scope) if scope["type"] in ("http", "websocket") else None
+        if refusal is None:
+            await self.app(scope, receive, send)
+            return
+        status, detail = refusal
+        log.warning("refused %s %s: %s", scope.get("method", "WebSocket"), scope["path"], detail)
+        if scope["type"] == "http":
+            await JSONResponse({"detail": detail}, status_code=status)(scope, receive, send)
+            return
+        if (await receive())["type"] != "websocket.connect":
+            return
+        await send({"type": "websocket.accept"})
+        code = WEBSOCKET_BAD_HOST if status == 400 else WEBSOCKET_FORBIDDEN_ORIGIN
+        reason = ("the Host is not one of this server's names (COBOT_ALLOWED_HOSTS)" if status == 400
+                  else "other sites' pages may not connect here (COBOT_CORS_ORIGINS)")
+        await send({"type": "websocket.close", "code": code, "reason": reason})
+
+
 # -- body limits -------------------------------------------------------------------------------
 
 
@@ -215,14 +331,17 @@ def _document_token(schema: dict[str, Any]) -> None:
 
 
 def install_security(app: FastAPI, settings: Settings) -> None:
-    """Body limits, the API token (if set) and CORS (if configured), CORS outermost: a browser
-    must be able to read a 401 or 413 to say what went wrong, and preflights carry no token."""
+    """Body limits, the API token (if set), the cross-site checks and CORS (if configured), CORS
+    outermost: a browser must be able to read a 401, 403 or 413 to say what went wrong, and
+    preflights carry no token."""
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes, limits=large_body_limits())
     if settings.api_token is not None:
         app.add_middleware(TokenAuthMiddleware, token=settings.api_token)
         extend_openapi(app, _document_token)
         for logger in ("uvicorn.access", "uvicorn.error"):  # HTTP requests; WebSocket handshakes
             logging.getLogger(logger).addFilter(_REDACT_ACCESS_TOKENS)
+    app.add_middleware(CrossSiteMiddleware, allowed_hosts=settings.host_names,
+                       cors_origins=settings.cors_origins)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["GET", "POST", "PUT", "PATCH", "DELETE"],

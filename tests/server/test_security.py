@@ -1,5 +1,6 @@
 """Exposing the server on a network (server/api/security.py): the API token on HTTP and the
-events WebSocket, CORS closed unless configured, request body limits."""
+events WebSocket, CORS closed unless configured, cross-site requests and foreign Host names
+refused, request body limits."""
 
 from __future__ import annotations
 
@@ -159,6 +160,124 @@ def test_a_preflight_from_a_configured_origin_needs_no_token(cors_client):
 def test_a_configured_origin_can_read_a_401(cors_client):
     response = cors_client.get("/api/robot/state", headers={"Origin": HMI})
     assert response.status_code == 401 and response.headers["access-control-allow-origin"] == HMI
+
+
+# -- cross-site requests -------------------------------------------------------------------------
+
+EVIL = "http://evil.example"
+OWN = "http://testserver"  # the TestClient's page origin (its Host is "testserver")
+
+
+def test_cross_site_simple_posts_are_refused_and_change_nothing(client, service):
+    """What another site's page can send without a CORS preflight: text/plain, a form, or no body."""
+    service.estop()
+    try:
+        for headers, body in (({"Origin": EVIL, "Content-Type": "text/plain"}, b"{}"),
+                              ({"Origin": EVIL, "Content-Type": "application/x-www-form-urlencoded"}, b"a=1"),
+                              ({"Origin": EVIL}, b""), ({"Origin": "null"}, b""),
+                              ({"Sec-Fetch-Site": "cross-site"}, b"")):
+            for path in ("/api/robot/estop/clear", "/api/robot/home", "/api/scene/reset",
+                         "/api/demonstrations", "/api/demonstrations/import"):
+                response = client.post(path, content=body, headers=headers)
+                assert response.status_code == 403, (path, headers, response.text)
+                assert "COBOT_CORS_ORIGINS" in response.json()["detail"]
+        assert service.estop_engaged  # still
+        # a JSON body does not help another origin either (the browser would preflight it)
+        refused = client.post("/api/robot/estop/clear", json={}, headers={"Origin": EVIL})
+        assert refused.status_code == 403 and service.estop_engaged
+        # the page itself: its origin, JSON
+        cleared = client.post("/api/robot/estop/clear", json={}, headers={"Origin": OWN})
+        assert cleared.status_code == 200, cleared.text
+        assert not service.estop_engaged
+    finally:
+        service.clear_estop()
+
+
+def test_state_changing_requests_must_say_json(client):
+    """A body must be JSON (the import: the archive's types), from anyone; the page's requests
+    say JSON even without a body. A script's POST without a body (and no Origin) still works."""
+    response = client.post("/api/demonstrations", content=b'{"name": "plain"}',
+                           headers={"Content-Type": "text/plain"})
+    assert response.status_code == 415 and "application/json" in response.json()["detail"]
+    assert client.post("/api/demonstrations", content=b'{"name": "none"}').status_code == 415
+    page = client.post("/api/robot/stop", headers={"Origin": OWN})  # a browser, no content type
+    assert page.status_code == 415 and "even without a body" in page.json()["detail"]
+    assert client.post("/api/robot/stop", headers={"Origin": OWN,
+                                                   "Content-Type": "application/json"}).status_code == 200
+    assert client.post("/api/robot/stop").status_code == 200  # curl -X POST
+    archive = client.post("/api/demonstrations/import", content=b"not a zip",
+                          headers={"Content-Type": "application/zip", "Origin": OWN})
+    assert archive.status_code == 422  # past the check: not a ZIP archive
+    wrong = client.post("/api/demonstrations/import", content=b"x", headers={"Content-Type": "text/plain"})
+    assert wrong.status_code == 415 and "application/zip" in wrong.json()["detail"]
+
+
+def test_reads_from_other_origins_still_pass_without_cors_headers(client):
+    response = client.get("/api/robot/state", headers={"Origin": EVIL})
+    assert response.status_code == 200 and "access-control-allow-origin" not in response.headers
+
+
+def test_a_host_header_not_the_servers_is_refused(app_factory):
+    """DNS rebinding: evil.example resolved to 127.0.0.1 sends "Host: evil.example"."""
+    from server.core.config import Settings
+
+    _, strict = app_factory(allowed_hosts=[])  # the default: the serve host and loopback names
+    assert Settings(allowed_hosts=[], host="127.0.0.1").host_names == ["127.0.0.1", "localhost", "::1"]
+    for host in ("evil.example", "evil.example:8000", "testserver"):
+        response = strict.get("/api/robot/state", headers={"Host": host})
+        assert response.status_code == 400, host
+        assert "COBOT_ALLOWED_HOSTS" in response.json()["detail"]
+    assert strict.get("/", headers={"Host": "evil.example"}).status_code == 400  # the page too
+    for host in ("127.0.0.1:8000", "localhost:8000", "[::1]:8000", "LOCALHOST"):
+        assert strict.get("/api/robot/state", headers={"Host": host}).status_code == 200, host
+    with strict.websocket_connect("/api/events", headers={"Host": "evil.example"}) as ws:
+        with pytest.raises(WebSocketDisconnect) as closed:
+            ws.receive_json()
+    assert closed.value.code == security.WEBSOCKET_BAD_HOST
+    assert Settings(allowed_hosts=[], host="0.0.0.0").host_names == ["*"]  # the token is required there
+    assert Settings(allowed_hosts="cobot.lab, *.plant").host_names == ["cobot.lab", "*.plant"]
+    assert security.host_allowed("arm3.plant", ["*.plant"]) and not security.host_allowed("plant", ["*.plant"])
+    with pytest.raises(ValueError, match="not a host name"):
+        Settings(allowed_hosts=["http://cobot.lab"])
+
+
+def test_the_events_websocket_refuses_other_sites_pages(client, cors_client):
+    with client.websocket_connect("/api/events", headers={"Origin": EVIL}) as ws:
+        with pytest.raises(WebSocketDisconnect) as closed:
+            ws.receive_json()
+    assert closed.value.code == security.WEBSOCKET_FORBIDDEN_ORIGIN and "COBOT_CORS_ORIGINS" in closed.value.reason
+    with client.websocket_connect("/api/events", headers={"Origin": OWN}) as ws:
+        assert ws.receive_json()["type"] == "robot_state"
+    with cors_client.websocket_connect(f"/api/events?access_token={TOKEN}", headers={"Origin": HMI}) as ws:
+        assert ws.receive_json()["type"] == "robot_state"
+
+
+def test_a_configured_origin_may_change_things_with_the_token(cors_client):
+    created = cors_client.post("/api/demonstrations", json={"name": "from the HMI"},
+                               headers={"Origin": HMI, **BEARER})
+    assert created.status_code == 201, created.text
+    assert created.headers["access-control-allow-origin"] == HMI
+    refused = cors_client.post("/api/demonstrations", json={"name": "evil"}, headers={"Origin": EVIL, **BEARER})
+    assert refused.status_code == 403
+
+
+def test_cross_site_requests_to_a_real_server_are_refused(live_server_factory):
+    """Over real HTTP: uvicorn's Host header and a text/plain POST as a browser sends it."""
+    import httpx
+
+    server = live_server_factory(COBOT_REALTIME="false", COBOT_ALLOWED_HOSTS="")
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        assert client.post("/api/robot/estop").status_code == 200
+        simple = client.post("/api/robot/estop/clear", content=b"",
+                             headers={"Origin": EVIL, "Content-Type": "text/plain"})
+        assert simple.status_code == 403
+        assert client.get("/api/robot/state").json()["estop_engaged"] is True
+        rebound = client.get("/api/robot/state", headers={"Host": f"evil.example:{server.port}"})
+        assert rebound.status_code == 400
+        own = client.post("/api/robot/estop/clear", json={},
+                          headers={"Origin": f"http://127.0.0.1:{server.port}"})
+        assert own.status_code == 200, own.text
+        assert client.get("/api/robot/state").json()["estop_engaged"] is False
 
 
 # -- body limits ---------------------------------------------------------------------------------
