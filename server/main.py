@@ -25,7 +25,7 @@ from fastapi import FastAPI
 
 from server.api.routes import api_router
 from server.api.routes.ui import mount_frontend
-from server.api.security import install_security
+from server.api.security import install_security, websocket_admission
 from server.core.config import Settings
 from server.db.database import Database
 from server.errors import install_exception_handlers
@@ -110,7 +110,8 @@ def create_app(settings: Settings | None = None, robot: Robot | None = None) -> 
         if settings.viser_enabled:  # the 3D view; a taken port leaves it off, not the server
             viewer = Viewer(service, database, host=settings.host, port=settings.viser_port,
                             events=app.state.events,
-                            hand_guiding=settings.api_token is None)  # viser checks no token
+                            hand_guiding=settings.api_token is None,  # viser checks no token
+                            admit=websocket_admission(settings.host_names, settings.cors_origins))
             await anyio.to_thread.run_sync(viewer.start)
         app.state.viewer = viewer
         state_task = asyncio.create_task(publish_robot_state(

@@ -186,6 +186,21 @@ def origin_allowed(origin: str, host: str, cors_origins: list[str]) -> bool:
     return netloc.removesuffix(default) == host.strip().lower().removesuffix(default)
 
 
+def websocket_admission(allowed_hosts: list[str], cors_origins: list[str]):
+    """``admit(origin, host) -> why refused, or None`` for WebSockets served outside the app (the
+    3D view's port): the same Host and Origin rules as for ``/api/events``."""
+    allowed = [h.lower() for h in allowed_hosts]
+
+    def admit(origin: str | None, host: str | None) -> str | None:
+        if host is not None and not host_allowed(host_name(host), allowed):
+            return f"the Host {host!r} is not one of this server's names (COBOT_ALLOWED_HOSTS)"
+        if origin is not None and not origin_allowed(origin, host or "", cors_origins):
+            return f"the page of {origin} may not connect here (COBOT_CORS_ORIGINS)"
+        return None
+
+    return admit
+
+
 class CrossSiteMiddleware:
     """Refuses what another web site's page could send through the operator's browser: requests
     for a ``Host`` not the server's, and state-changing ones from other origins or of types a

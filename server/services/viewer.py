@@ -18,6 +18,11 @@ gizmo's ``on_update`` for client messages only, never for the poses this module 
 Viser checks no API token, so with ``COBOT_API_TOKEN`` set the view is shown without the gizmo
 (nobody can move the robot through an unauthenticated port).
 
+A browser lets any web site's page open a WebSocket to the view's port; ``admit`` (from the
+app's security settings) is asked about each connection's ``Origin`` and ``Host`` as it opens,
+before any of its messages is handled: one it refuses is closed (4403), and only the gizmo drags
+of admitted clients move the robot.
+
 Everything runs in two threads of the viewer's own (scene updates at ``rate_hz``; hand-guiding
 motions), reading the robot through :meth:`RobotService.state`, which never renders.
 """
@@ -73,6 +78,10 @@ def wxyz_to_xyzw(q) -> tuple[float, float, float, float]:
     return (x / norm, y / norm, z / norm, w / norm)
 
 
+Admit = Callable[[str | None, str | None], str | None]
+"""``admit(origin, host) -> why refused, or None``: who may connect to the view."""
+
+
 @dataclass(frozen=True)
 class ViewerStatus:
     enabled: bool
@@ -93,9 +102,11 @@ def check_port_free(host: str, port: int) -> None:
 class Viewer:
     def __init__(self, robot_service: RobotService, database: Database, *, host: str, port: int,
                  events: EventBus | None = None, hand_guiding: bool = True,
-                 rate_hz: float = 15.0) -> None:
+                 rate_hz: float = 15.0, admit: Admit | None = None) -> None:
         """``events``: the bus the replay engine publishes on (the replay path follows its
-        ``replay_progress``, ``step_result`` and ``controller`` events)."""
+        ``replay_progress``, ``step_result`` and ``controller`` events). ``admit(origin, host)``:
+        why a connection with these headers (``None`` where absent) is refused, ``None`` if it may
+        connect (default: every one)."""
         self.robot_service = robot_service
         self.database = database
         self.host = host
@@ -104,6 +115,9 @@ class Viewer:
         self._stop_listening: Callable[[], None] | None = None
         self.rate_hz = rate_hz
         self._hand_guiding = hand_guiding
+        self._admit: Admit = admit or (lambda origin, host: None)
+        self._admitted: set[int] = set()
+        """viser client ids whose connection ``admit`` let in: only their drags move the robot."""
         self.status = ViewerStatus(False, reason="not started")
         self._server = None
         self._stop = threading.Event()
@@ -166,6 +180,7 @@ class Viewer:
             server.stop()
             return self._off(f"port {port} on {self.host} is not free; set COBOT_VISER_PORT to a free port")
         self._server = server
+        server._websock_server.on_client_connect(self._check_connection)  # awaited before its messages
         try:
             self._build_scene()
         except Exception as exc:  # noqa: BLE001
@@ -440,8 +455,23 @@ class Viewer:
         return self._drawn_path.astype(float)
 
     # -- hand-guiding ------------------------------------------------------------------------
+    async def _check_connection(self, connection) -> None:
+        """A WebSocket to the view opens (viser's event loop): close it unless ``admit`` lets it in.
+        Viser has no public hook for this; its server's live connections carry the request."""
+        socket_ = self._server._websock_server._live_connections.get(connection.client_id)
+        headers = socket_.request.headers if socket_ is not None and socket_.request else {}
+        refusal = self._admit(headers.get("Origin"), headers.get("Host"))
+        if refusal is None and socket_ is not None:
+            self._admitted.add(connection.client_id)
+            return
+        log.warning("3D view: refused a connection from %s: %s", headers.get("Origin"), refusal)
+        if socket_ is not None:
+            await socket_.close(4403, (refusal or "refused")[:120])
+
     async def _on_gizmo(self, event) -> None:
         """A client dragged the gizmo (viser's event loop: nothing that blocks)."""
+        if event.client_id not in self._admitted:
+            return  # another site's page (its connection is being closed)
         target = event.target
         with self._guide:
             if event.phase == "start":

@@ -40,11 +40,11 @@ def viewer_app(app_factory):
 
 
 @contextlib.contextmanager
-def viser_client(port: int):
+def viser_client(port: int, origin: str | None = None):
     """A WebSocket client of the viewer, as its web client connects: it counts as connected once
-    it has sent where its camera looks from."""
+    it has sent where its camera looks from. ``origin``: as a browser on that page connects."""
     with connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
-                 max_size=None, open_timeout=10) as websocket:
+                 max_size=None, open_timeout=10, origin=origin) as websocket:
         def send(message: dict) -> None:
             websocket.send(msgspec.msgpack.encode(message))
 
@@ -192,6 +192,29 @@ def test_dragging_the_gizmo_moves_the_robot_there(viewer_app, viewer):
         # no longer dragged, the gizmo sits on the end effector
         wait_for(lambda: np.linalg.norm(np.array(viewer.snapshot()["gizmo"]["position"]) - ee(client)) < MM,
                  5, "the gizmo on the end effector")
+
+
+def test_another_sites_page_cannot_drag_the_gizmo(viewer_app, viewer):
+    """A page of evil.example opens a WebSocket to the view's port and drags the gizmo: the
+    connection is closed with 4403 and the robot stays; the view's own page may."""
+    from websockets.exceptions import ConnectionClosed
+
+    _, client, port = viewer_app
+    state = client.get("/api/robot/state").json()
+    start = np.array(state["ee_pose"]["position"])
+    x, y, z, w = state["ee_pose"]["orientation"]
+    with pytest.raises(ConnectionClosed) as closed:
+        with viser_client(port, origin="http://evil.example") as send:
+            for _ in range(20):
+                drag(send, start + [0.0, 0.0, -0.05], (w, x, y, z))
+                time.sleep(0.05)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 4403
+    time.sleep(0.5)
+    assert np.linalg.norm(ee(client) - start) < MM
+    with viser_client(port, origin=f"http://127.0.0.1:{port}") as send:  # the view's own page
+        drag(send, start + [0.0, 0.0, -0.03], (w, x, y, z))
+        wait_for(lambda: np.linalg.norm(ee(client) - start - [0.0, 0.0, -0.03]) < 2 * MM, 20,
+                 "the robot at the target")
 
 
 def test_a_long_drag_sends_only_the_newest_position_while_the_robot_moves(viewer_app, viewer):
