@@ -52,8 +52,10 @@ class _CobotProcess:
 
 
 class ServerProcess(_CobotProcess):
-    def __init__(self, data_dir: str | Path, env: dict[str, str] | None = None) -> None:
+    def __init__(self, data_dir: str | Path, env: dict[str, str] | None = None,
+                 log_level: str = "warning") -> None:
         self.port = free_port()
+        self.log_level = log_level
         self.url = f"http://127.0.0.1:{self.port}"
         self.env = {**os.environ, "COBOT_DATA_DIR": str(data_dir), "COBOT_PORT": str(self.port),
                     "COBOT_HOST": "127.0.0.1", **(env or {})}
@@ -63,8 +65,8 @@ class ServerProcess(_CobotProcess):
     def start(self, timeout: float = 90.0) -> "ServerProcess":
         """Start it and wait for ``/api/health``; RuntimeError (with its log) if it fails."""
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--log-level", "warning"],
-            env=self.env, stdout=subprocess.DEVNULL, stderr=self._log)
+            [sys.executable, "-m", "server.cli", "serve", "--log-level", self.log_level],
+            env=self.env, stdout=self._log, stderr=self._log)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.process.poll() is not None:

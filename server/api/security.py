@@ -34,7 +34,7 @@ import logging
 import re
 import secrets
 from typing import Any, Mapping
-from urllib.parse import parse_qsl
+from urllib.parse import parse_qsl, unquote_plus
 
 from fastapi import FastAPI
 from starlette.datastructures import Headers
@@ -129,14 +129,33 @@ class TokenAuthMiddleware:
 
 
 class _RedactAccessTokens(logging.Filter):
-    """Blanks ``access_token=...`` in uvicorn's log lines (it logs paths with their query)."""
+    """Blanks the token in uvicorn's log lines: ``access_token=...`` in the paths it logs with
+    their query, however the name is percent-encoded (``access%5Ftoken`` is accepted too), and,
+    at debug level, the ``Authorization`` header of WebSocket handshakes (which the websockets
+    library logs one header a line)."""
 
-    _TOKEN = re.compile(rf"({TOKEN_QUERY_PARAMETER}=)[^&\s]*")
+    _PARAMETER = re.compile(r"(^|[?&\s])([^=&\s?]+)=([^&\s\"]*)")
+    _BEARER = re.compile(r"(?i)\b(bearer\s+)\S+")
+    _HEADER_LINES = frozenset({"< %s: %s", "> %s: %s"})
+    _SECRET_HEADERS = frozenset({"authorization", "cookie", "proxy-authorization"})
+
+    @classmethod
+    def redact(cls, text: str) -> str:
+        def blank(match: re.Match) -> str:
+            lead, name, value = match.groups()
+            if unquote_plus(name) != TOKEN_QUERY_PARAMETER:
+                return match.group(0)
+            return f"{lead}{name}=***"
+        return cls._BEARER.sub(r"\1***", cls._PARAMETER.sub(blank, text))
 
     def filter(self, record: logging.LogRecord) -> bool:
-        if isinstance(record.args, tuple):
-            record.args = tuple(self._TOKEN.sub(r"\1***", arg) if isinstance(arg, str) else arg
-                                for arg in record.args)
+        if not isinstance(record.args, tuple):
+            return True
+        args = list(record.args)
+        if (record.msg in self._HEADER_LINES and len(args) == 2 and isinstance(args[0], str)
+                and args[0].lower() in self._SECRET_HEADERS):
+            args[1] = "***"
+        record.args = tuple(self.redact(arg) if isinstance(arg, str) else arg for arg in args)
         return True
 
 

@@ -121,6 +121,41 @@ def test_access_tokens_are_blanked_in_uvicorn_log_lines(secured, logger, fmt, ar
     assert TOKEN not in record.getMessage() and "access_token=***" in record.getMessage()
 
 
+@pytest.mark.parametrize("logger, fmt, args, shown", [
+    ("uvicorn.access", '%s - "%s %s HTTP/%s" %d',
+     ("10.0.0.9:5123", "GET", f"/api/robot/state?access%5Ftoken={TOKEN}", "1.1", 200), "access%5Ftoken=***"),
+    ("uvicorn.error", "< GET %s HTTP/1.1", (f"/api/events?x=1&%61ccess_token={TOKEN}",), "%61ccess_token=***"),
+    ("uvicorn.error", "< %s: %s", ("Authorization", f"Bearer {TOKEN}"), "Authorization: ***"),
+    ("uvicorn.error", "< %s: %s", ("authorization", TOKEN), "authorization: ***"),
+])
+def test_encoded_parameter_names_and_websocket_authorization_headers_are_blanked(secured, logger, fmt,
+                                                                                  args, shown):
+    record = logging.LogRecord(logger, logging.DEBUG, __file__, 1, fmt, args, None)
+    assert all(f.filter(record) for f in logging.getLogger(logger).filters)
+    assert TOKEN not in record.getMessage() and shown in record.getMessage()
+
+
+def test_a_debug_log_of_a_real_server_shows_no_token(tmp_path):
+    """``cobot serve --log-level debug``: the encoded parameter is accepted, and neither it nor
+    a WebSocket's Authorization header reaches the log."""
+    import httpx
+    from websockets.sync.client import connect
+
+    from server.process import ServerProcess
+
+    with ServerProcess(tmp_path / "data", {"COBOT_AUTO_TRAIN": "false", "COBOT_REALTIME": "false",
+                                           "COBOT_API_TOKEN": TOKEN}, log_level="debug") as server:
+        url = f"{server.url}/api/robot/state?access%5Ftoken={TOKEN}"
+        assert httpx.get(url, timeout=30).status_code == 200  # accepted: so it must be blanked
+        ws_url = server.url.replace("http", "ws") + "/api/events"
+        for url, headers in ((ws_url, BEARER), (f"{ws_url}?access%5Ftoken={TOKEN}", {})):
+            with connect(url, additional_headers=headers, open_timeout=30) as ws:
+                assert json.loads(ws.recv(timeout=30))["type"] == "robot_state"
+    log = server.log()
+    assert "access%5Ftoken=***" in log and "authorization: ***" in log.lower()  # the lines are there
+    assert TOKEN not in log
+
+
 # -- CORS ----------------------------------------------------------------------------------------
 
 
