@@ -16,7 +16,7 @@ import itertools
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from server.controllers import (
@@ -266,6 +266,11 @@ class ReplayEngine:
                 context = StepContext(robot=self.robot_service.robot, step=current, steps=run.plan.steps,
                                       cancel=cancel, speed=run.plan.speed, emit=self._emitter(run, index))
                 result = controller.execute(context)
+                interrupted = cancel.is_set() or self.robot_service.estop_engaged
+                if result.outcome is not Outcome.SUCCEEDED and interrupted:
+                    # stopped, paused or e-stopped mid-step: whatever the controller made of the
+                    # interruption (a servo's last verdict, a refused command), the step was cancelled
+                    result = replace(result, outcome=Outcome.CANCELLED)
             if result.outcome is Outcome.CANCELLED and self._pause.is_set() and not self._stop.is_set():
                 continue  # paused mid-step: redo it from where the arm is now
             if result.outcome is Outcome.CANCELLED:

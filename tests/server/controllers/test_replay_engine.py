@@ -3,9 +3,11 @@ busy robot, and controller switches that take effect when a step starts."""
 
 from __future__ import annotations
 
+import threading
+
 import pytest
 
-from server.controllers import UnknownController, default_registry
+from server.controllers import Controller, Outcome, StepResult, UnknownController, default_registry
 from server.errors import InvalidRequest
 from server.services.events import EventBus
 from server.services.replay import ReplayEngine, ReplayPlan, ReplayStatus
@@ -87,6 +89,37 @@ def test_estop_halts_the_replay_and_refuses_new_ones_until_cleared(service, demo
     service.clear_estop()
     assert engine.start(plan(demonstration, [0])) is not run
     engine.wait()
+
+
+class LateVerdictServo(Controller):
+    """A closed loop whose verdict for the frame it was reading when the e-stop came is "lost"
+    (with the simulation faster than real time, the e-stop lands mid-iteration): it reports a
+    failure, not a cancellation, as Smart grasp's servo did."""
+
+    name = "late_verdict"
+
+    def __init__(self) -> None:
+        self.started = threading.Event()
+
+    def execute(self, context):
+        self.started.set()
+        context.cancel.wait(30)
+        context.robot.wait(0.05)  # the rest of the iteration
+        return StepResult(Outcome.FAILED, self.name, 0.1, error="the object is not in view",
+                          details={"servo": {"status": "lost"}})
+
+
+def test_an_e_stopped_step_ends_stopped_whatever_its_controller_reports(service, demonstration):
+    registry = default_registry()
+    servo = registry.register(LateVerdictServo())
+    engine = ReplayEngine(service, registry)
+    run = engine.start(plan(demonstration, [0, 1], overrides={1: servo.name}))
+    while not servo.started.wait(0.01) and not run.status.finished:
+        pass
+    service.estop()
+    assert engine.wait().status is ReplayStatus.STOPPED
+    assert run.error is None
+    assert [r["outcome"] for r in run.results] == ["succeeded"]  # step 1 has no failed result
 
 
 def test_switching_a_steps_controller_during_the_run_applies_when_that_step_starts(service, demonstration):
