@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from server.db.models import ReplayRun
 from server.schemas import UtcDatetime
+from sim_backend.robot import MIN_SPEED
 
 
 class StrictModel(BaseModel):
@@ -17,13 +18,13 @@ class StrictModel(BaseModel):
 class ReplayRequest(StrictModel):
     first: int | None = Field(None, ge=0, description="first step position (default 0)")
     last: int | None = Field(None, ge=0, description="last step position, inclusive (default: the last)")
-    speed: float = Field(1.0, gt=0, le=1, description="fraction of the speed limits")
+    speed: float = Field(1.0, ge=MIN_SPEED, le=1, description="fraction of the speed limits")
     controllers: dict[int, str] = Field(default_factory=dict,
                                         description="step id -> controller, for this run only")
 
 
 class StepReplayRequest(StrictModel):
-    speed: float = Field(1.0, gt=0, le=1)
+    speed: float = Field(1.0, ge=MIN_SPEED, le=1)
     controller: str | None = Field(None, description="controller for this run (default: the step's)")
 
 

@@ -15,7 +15,7 @@ from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat,
 from server.db.models import as_utc
 from server.geometry import roll_pitch_yaw
 from sim_backend.kinematics import FINGER_MAX
-from sim_backend.robot import GripperResult, Pose, RobotState, scaled_to_unit_length
+from sim_backend.robot import MIN_SPEED, GripperResult, Pose, RobotState, scaled_to_unit_length
 from sim_backend.scene import ObjectInfo, ObjectSpec
 
 Vector3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
@@ -23,8 +23,8 @@ Quaternion = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4,
                                                  description="quaternion (x, y, z, w), not zero; "
                                                              "it is scaled to unit length")]
 Range = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2, description="[low, high]")]
-Speed = Annotated[FiniteFloat, Field(gt=0.0, le=1.0,
-                                     description="in (0, 1]: 1 is the robot's full speed")]
+Speed = Annotated[FiniteFloat, Field(ge=MIN_SPEED, le=1.0,
+                                     description=f"in [{MIN_SPEED:g}, 1]: 1 is the robot's full speed")]
 UtcDatetime = Annotated[datetime, AfterValidator(as_utc)]
 """A timestamp of a response: always with its zone (UTC), as OpenAPI's date-time requires."""
 MAX_JOG_STEP = 0.1  # metres per axis

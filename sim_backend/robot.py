@@ -236,6 +236,19 @@ def validate_finite(values: Sequence[float], what: str, length: int | None = Non
     return out
 
 
+MIN_SPEED = 0.001
+"""Slowest speed a motion may be asked for, as a fraction of the arm's: below it a 1 cm jog takes
+more than a minute (and near zero a motion never ends, or divides by zero)."""
+
+
+def validate_speed(speed: float) -> float:
+    """``speed`` checked: finite, in [:data:`MIN_SPEED`, 1]; else :class:`MotionRefused`."""
+    (speed,) = validate_finite([speed], "speed")
+    if not MIN_SPEED <= speed <= 1.0:
+        raise MotionRefused(f"speed must be in [{MIN_SPEED:g}, 1] (a fraction of the arm's), got {speed:g}")
+    return speed
+
+
 MAX_TWIST_DURATION = 2.0
 """Longest a twist command (:meth:`Robot.set_ee_velocity`) may last unless renewed, seconds."""
 

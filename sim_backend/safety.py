@@ -43,6 +43,7 @@ from sim_backend.robot import (
     RobotState,
     normalize_quaternion,
     validate_finite,
+    validate_speed,
     validate_twist,
 )
 
@@ -146,10 +147,7 @@ class SafeRobot(Robot):
 
     # -- checks ------------------------------------------------------------------------------
     def _speed(self, speed: float) -> float:
-        (speed,) = validate_finite([speed], "speed")
-        if not 0.0 < speed <= 1.0:
-            raise MotionRefused(f"speed must be in (0, 1], got {speed}")
-        return min(speed, self.limits.speed_limit)
+        return min(validate_speed(speed), self.limits.speed_limit)
 
     def _check_joint_limits(self, q: np.ndarray) -> None:
         lower, upper = np.asarray(self.limits.joint_lower), np.asarray(self.limits.joint_upper)

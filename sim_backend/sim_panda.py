@@ -62,6 +62,7 @@ from sim_backend.robot import (
     RobotState,
     normalize_quaternion,
     validate_finite,
+    validate_speed,
     validate_twist,
 )
 from sim_backend.scene import ObjectInfo, Scene
@@ -848,10 +849,7 @@ class SimPanda(Robot):
 
 
 def _check_speed(speed: float) -> float:
-    (speed,) = validate_finite([speed], "speed")
-    if not 0.0 < speed <= 1.0:
-        raise MotionRefused(f"speed must be in (0, 1], got {speed}")
-    return speed
+    return validate_speed(speed)
 
 
 def _data_file(relative: str) -> str:

@@ -16,6 +16,7 @@ from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from sim_backend.kinematics import Workspace
+from sim_backend.robot import MIN_SPEED
 from sim_backend.safety import SafetyLimits
 
 DEFAULT_DATA_DIR = Path("~/.cobot")
@@ -73,7 +74,7 @@ class Settings(BaseSettings):
     for every motion (jog, replay, controllers, 3D view), e.g. ``COBOT_WORKSPACE_LOWER='[0.2, -0.5, 0.02]'``."""
     workspace_upper: tuple[float, float, float] = Workspace().upper
     """Upper corner of that box."""
-    speed_limit: float = Field(1.0, gt=0.0, le=1.0)
+    speed_limit: float = Field(1.0, ge=MIN_SPEED, le=1.0)
     """Cap on every motion's speed, as a fraction of the arm's (e.g. 0.25 for a cell where people
     work beside the arm): faster requests run at this speed."""
     realtime: bool = True

@@ -34,7 +34,7 @@ from server.controllers import (
 from server.errors import Conflict, InvalidRequest
 from server.services.events import EventBus
 from server.services.robot import RobotService
-from sim_backend.robot import MotionResult, MotionStatus
+from sim_backend.robot import MIN_SPEED, MotionResult, MotionStatus
 
 log = logging.getLogger(__name__)
 
@@ -134,8 +134,8 @@ class ReplayEngine:
         EStopEngaged (409)."""
         if not plan.indices:
             raise InvalidRequest("nothing to replay: the demonstration has no steps in that range")
-        if not 0 < plan.speed <= 1:
-            raise InvalidRequest(f"speed must be in (0, 1], got {plan.speed}")
+        if not MIN_SPEED <= plan.speed <= 1:
+            raise InvalidRequest(f"speed must be in [{MIN_SPEED:g}, 1], got {plan.speed:g}")
         for name in self.defaults.values():
             self.registry.get(name)  # a misconfigured default fails loudly, before anything moves
         for index, name in plan.overrides.items():

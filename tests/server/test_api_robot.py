@@ -16,10 +16,11 @@ pytestmark = pytest.mark.usefixtures("ready_robot")
 
 MM = 1e-3
 JSON = {"content-type": "application/json"}
-# A joint move that lasts hours of simulated time (and so minutes of wall time even with the
-# simulator stepping as fast as it can): surely still running when the next requests come.
+# A joint move at the slowest speed allowed, which lasts long in simulated time (and so long in
+# wall time even with the simulator stepping as fast as it can): surely still running when the
+# next requests come.
 SLOW_TARGET = [0.8, *READY_POSE[1:].tolist()]
-SLOW_MOVE = {"positions": SLOW_TARGET, "speed": 1e-4}
+SLOW_MOVE = {"positions": SLOW_TARGET, "speed": 0.001}  # the slowest allowed
 # One that visibly moves within seconds and lasts about 25 simulated minutes: a turn of the
 # wrist (joint 7) from 0.785 to -2.5 rad.
 WRIST = 6
@@ -124,6 +125,25 @@ def test_jog_out_of_range_is_422_naming_the_field_and_robot_stays(client, body, 
     assert response.status_code == 422
     assert field in response.json()["detail"]
     np.testing.assert_allclose(joints(client), before, atol=1e-4)
+
+
+@pytest.mark.parametrize("speed", [1e-9, 1e-161, 5e-324, 0.0009])
+def test_a_speed_below_the_minimum_is_422_everywhere_and_nothing_moves(client, speed):
+    """Near zero a 1 cm jog ran for ever (1e-9), or divided by zero and said "stopped" (1e-161)."""
+    from sim_backend.robot import MIN_SPEED, MotionRefused, validate_speed
+
+    before = joints(client)
+    for path, body in (("/api/robot/jog", {"dx": 0.01}), ("/api/robot/move/pose", {"position": [0.45, 0.0, 0.3]}),
+                       ("/api/robot/move/joints", {"positions": SLOW_TARGET}), ("/api/robot/home", {})):
+        response = client.post(path, json={**body, "speed": speed})
+        assert response.status_code == 422, (path, response.text)
+        assert "speed" in response.json()["detail"] and "0.001" in response.json()["detail"]
+    demo = client.post("/api/demonstrations", json={"name": "too slow"}).json()
+    assert client.post(f"/api/demonstrations/{demo['id']}/replay", json={"speed": speed}).status_code == 422
+    np.testing.assert_allclose(joints(client), before, atol=1e-4)
+    with pytest.raises(MotionRefused, match="speed must be in"):
+        validate_speed(speed)  # the robot layer refuses it too
+    assert validate_speed(MIN_SPEED) == MIN_SPEED
 
 
 @pytest.mark.parametrize("path, raw, field", [
