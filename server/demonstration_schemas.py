@@ -9,10 +9,16 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, Field, FiniteFloat, StringConstraints, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, Field, FiniteFloat, StringConstraints, field_validator, model_validator
 
 from server.db.models import Demonstration, Example, Step
-from server.schemas import RequestModel, UtcDatetime, Vector3
+from server.schemas import (
+    RequestModel,
+    UtcDatetime,
+    Vector3,
+    no_control_characters,
+    no_control_characters_but_whitespace,
+)
 from server.services.demonstrations import (
     CONTROLLER_NAMES,
     QUATERNION_TOLERANCE,
@@ -23,8 +29,9 @@ from server.services.demonstrations import (
 FRAMES_URL = "/api/frames"
 MAX_POSITION = 100_000  # far more steps than a demonstration has; keeps numbers sane
 
-Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)]
-Description = Annotated[str, StringConstraints(max_length=10_000)]
+Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200),
+                 AfterValidator(no_control_characters)]
+Description = Annotated[str, StringConstraints(max_length=10_000), AfterValidator(no_control_characters_but_whitespace)]
 Action = Literal["move", "pick", "place"]
 StepPosition = Annotated[int, Field(ge=0, le=MAX_POSITION, description="0-based place in the demonstration")]
 UnitQuaternion = Annotated[list[FiniteFloat], Field(

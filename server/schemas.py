@@ -6,11 +6,12 @@ field. Unknown fields are rejected too, so that a typo (``d_x``) never turns int
 
 from __future__ import annotations
 
+import re
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat, field_validator,
-                      model_validator)
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat, StringConstraints,
+                      field_validator, model_validator)
 
 from server.db.models import as_utc
 from server.geometry import roll_pitch_yaw
@@ -26,6 +27,36 @@ Range = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2, descripti
 Speed = Annotated[FiniteFloat, Field(ge=MIN_SPEED, le=1.0,
                                      description=f"in [{MIN_SPEED:g}, 1]: 1 is the robot's full speed")]
 UtcDatetime = Annotated[datetime, AfterValidator(as_utc)]
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+_CONTROL_BUT_WHITESPACE = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
+
+
+def no_control_characters(value: str) -> str:
+    """A name: one line of printable text (an archive could not carry it back otherwise)."""
+    match = _CONTROL.search(value)
+    if match:
+        raise ValueError(f"must not contain control characters (found {match.group()!r} at {match.start()})")
+    return value
+
+
+def no_control_characters_but_whitespace(value: str) -> str:
+    """A text: line breaks and tabs, but no other control characters."""
+    match = _CONTROL_BUT_WHITESPACE.search(value)
+    if match:
+        raise ValueError(f"must not contain control characters other than tab and line breaks "
+                         f"(found {match.group()!r} at {match.start()})")
+    return value
+
+
+def _path_segment(value: str) -> str:
+    if "/" in value or value in (".", ".."):
+        raise ValueError("an object's name is part of its URL (/api/scene/objects/{name}): it must not "
+                         "contain '/' nor be '.' or '..'")
+    return value
+
+
+ObjectName = Annotated[str, StringConstraints(min_length=1, max_length=64),
+                       AfterValidator(no_control_characters), AfterValidator(_path_segment)]
 """A timestamp of a response: always with its zone (UTC), as OpenAPI's date-time requires."""
 MAX_JOG_STEP = 0.1  # metres per axis
 MAX_JOG_YAW = 0.5  # radians
@@ -246,7 +277,7 @@ class LibraryOut(BaseModel):
 
 class AddObjectRequest(RequestModel):
     kind: str = Field(min_length=1, description="library name, or path to a .urdf file")
-    name: str | None = Field(None, min_length=1, max_length=64)
+    name: ObjectName | None = None
     position: Annotated[list[FiniteFloat], Field(min_length=2, max_length=3)] | None = Field(
         None, description="[x, y] (resting on the table) or [x, y, z]; default a random free spot")
     yaw: FiniteFloat = 0.0

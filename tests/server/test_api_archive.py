@@ -173,3 +173,27 @@ def test_empty_body_is_422(client):
                            headers={"Content-Type": "application/zip"})
     assert response.status_code == 422
     assert "not a ZIP archive" in response.json()["detail"]
+
+
+@pytest.mark.parametrize("body", [{"name": "line\x01feed"}, {"name": "two\nlines"}, {"name": "del\x7f"},
+                                  {"name": "ok", "description": "bell \x07"}, {"name": "c1\x85c1"}])
+def test_control_characters_in_names_and_descriptions_are_422(client, body):
+    """An archive could not carry them back (its import refused them): refused on the way in."""
+    response = client.post("/api/demonstrations", json=body)
+    assert response.status_code == 422, response.text
+    assert "control characters" in response.json()["detail"]
+    demo = client.post("/api/demonstrations", json={"name": "renamed later"}).json()
+    assert client.patch(f"/api/demonstrations/{demo['id']}", json=body).status_code == 422
+    assert client.post(f"/api/demonstrations/{demo['id']}/duplicate", json={"name": body["name"]}).status_code \
+        == (422 if "description" not in body else 201)
+
+
+def test_a_description_with_tabs_and_line_breaks_round_trips_through_an_archive(client):
+    text = "first line\n\tindented\r\nlast"
+    demo = client.post("/api/demonstrations", json={"name": "multi-line", "description": text})
+    assert demo.status_code == 201, demo.text
+    imported = client.post("/api/demonstrations/import", content=_export(client, demo.json()["id"]),
+                           headers={"Content-Type": "application/zip"})
+    assert imported.status_code == 201, imported.text
+    copy = client.get(f"/api/demonstrations/{imported.json()['id']}").json()
+    assert copy["description"] == text and copy["name"] == "multi-line"

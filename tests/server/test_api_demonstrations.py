@@ -31,7 +31,7 @@ JSON = {"content-type": "application/json"}
 MM = 1e-3
 FRAME_SHAPE = (480, 640, 3)
 # A joint move that lasts hours of simulated time: surely still running during the test.
-SLOW_MOVE = {"positions": [0.8, *READY_POSE[1:].tolist()], "speed": 1e-4, "wait": False}
+SLOW_MOVE = {"positions": [0.8, *READY_POSE[1:].tolist()], "speed": 0.001, "wait": False}  # the slowest
 CACHE = "public, max-age=31536000, immutable"
 
 

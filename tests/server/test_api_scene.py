@@ -192,3 +192,24 @@ def test_reset_to_an_unknown_preset_is_422_and_keeps_the_scene(client):
     response = client.post("/api/scene/reset", json={"preset": "moon"})
     assert response.status_code == 422 and "default" in response.json()["detail"]
     assert names(client) == DEFAULT_NAMES
+
+
+@pytest.mark.parametrize("name", ["a/b", "/", "..", ".", "tab\there", "bell\x07", "nul\x00"])
+def test_a_name_that_cannot_be_in_the_objects_url_is_422_and_adds_nothing(client, name):
+    """An object named "a/b" could not be deleted, posed or randomised afterwards (405)."""
+    before = names(client)
+    response = client.post("/api/scene/objects", json={"kind": SOME_KIND, "name": name})
+    assert response.status_code == 422, response.text
+    assert "name" in response.json()["detail"]
+    assert names(client) == before
+
+
+def test_a_name_with_other_url_characters_can_be_added_posed_and_deleted(client):
+    from urllib.parse import quote
+
+    name = "duck #2?x=1"
+    assert client.post("/api/scene/objects", json={"kind": SOME_KIND, "name": name}).status_code == 201
+    url = f"/api/scene/objects/{quote(name, safe='')}"
+    assert client.put(f"{url}/pose", json={"position": [0.45, 0.1], "yaw": 0.3}).status_code == 200
+    assert client.delete(url).status_code == 204
+    assert name not in names(client)

@@ -255,7 +255,7 @@ def test_a_drag_outside_the_workspace_is_refused_and_the_robot_stays(viewer_app,
 def test_a_drag_while_another_motion_runs_is_refused_as_busy(viewer_app, viewer, robot):
     app, client, port = viewer_app
     slow = client.post("/api/robot/move/joints", json={
-        "positions": [0.8, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785], "speed": 1e-4, "wait": False})
+        "positions": [0.8, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785], "speed": 0.001, "wait": False})
     assert slow.status_code == 202, slow.text
     try:
         position = ee(client)
