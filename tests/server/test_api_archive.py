@@ -184,8 +184,8 @@ def test_control_characters_in_names_and_descriptions_are_422(client, body):
     assert "control characters" in response.json()["detail"]
     demo = client.post("/api/demonstrations", json={"name": "renamed later"}).json()
     assert client.patch(f"/api/demonstrations/{demo['id']}", json=body).status_code == 422
-    assert client.post(f"/api/demonstrations/{demo['id']}/duplicate", json={"name": body["name"]}).status_code \
-        == (422 if "description" not in body else 201)
+    duplicate = client.post(f"/api/demonstrations/{demo['id']}/duplicate", json={"name": body["name"]})
+    assert duplicate.status_code == (422 if "description" not in body else 201)
 
 
 def test_a_description_with_tabs_and_line_breaks_round_trips_through_an_archive(client):

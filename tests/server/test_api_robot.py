@@ -133,7 +133,8 @@ def test_a_speed_below_the_minimum_is_422_everywhere_and_nothing_moves(client, s
     from sim_backend.robot import MIN_SPEED, MotionRefused, validate_speed
 
     before = joints(client)
-    for path, body in (("/api/robot/jog", {"dx": 0.01}), ("/api/robot/move/pose", {"position": [0.45, 0.0, 0.3]}),
+    for path, body in (("/api/robot/jog", {"dx": 0.01}),
+                       ("/api/robot/move/pose", {"position": [0.45, 0.0, 0.3]}),
                        ("/api/robot/move/joints", {"positions": SLOW_TARGET}), ("/api/robot/home", {})):
         response = client.post(path, json={**body, "speed": speed})
         assert response.status_code == 422, (path, response.text)

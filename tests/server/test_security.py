@@ -124,7 +124,8 @@ def test_access_tokens_are_blanked_in_uvicorn_log_lines(secured, logger, fmt, ar
 @pytest.mark.parametrize("logger, fmt, args, shown", [
     ("uvicorn.access", '%s - "%s %s HTTP/%s" %d',
      ("10.0.0.9:5123", "GET", f"/api/robot/state?access%5Ftoken={TOKEN}", "1.1", 200), "access%5Ftoken=***"),
-    ("uvicorn.error", "< GET %s HTTP/1.1", (f"/api/events?x=1&%61ccess_token={TOKEN}",), "%61ccess_token=***"),
+    ("uvicorn.error", "< GET %s HTTP/1.1", (f"/api/events?x=1&%61ccess_token={TOKEN}",),
+     "%61ccess_token=***"),
     ("uvicorn.error", "< %s: %s", ("Authorization", f"Bearer {TOKEN}"), "Authorization: ***"),
     ("uvicorn.error", "< %s: %s", ("authorization", TOKEN), "authorization: ***"),
 ])
@@ -271,7 +272,8 @@ def test_a_host_header_not_the_servers_is_refused(app_factory):
     assert closed.value.code == security.WEBSOCKET_BAD_HOST
     assert Settings(allowed_hosts=[], host="0.0.0.0").host_names == ["*"]  # the token is required there
     assert Settings(allowed_hosts="cobot.lab, *.plant").host_names == ["cobot.lab", "*.plant"]
-    assert security.host_allowed("arm3.plant", ["*.plant"]) and not security.host_allowed("plant", ["*.plant"])
+    assert security.host_allowed("arm3.plant", ["*.plant"])
+    assert not security.host_allowed("plant", ["*.plant"])
     with pytest.raises(ValueError, match="not a host name"):
         Settings(allowed_hosts=["http://cobot.lab"])
 
@@ -280,7 +282,8 @@ def test_the_events_websocket_refuses_other_sites_pages(client, cors_client):
     with client.websocket_connect("/api/events", headers={"Origin": EVIL}) as ws:
         with pytest.raises(WebSocketDisconnect) as closed:
             ws.receive_json()
-    assert closed.value.code == security.WEBSOCKET_FORBIDDEN_ORIGIN and "COBOT_CORS_ORIGINS" in closed.value.reason
+    assert closed.value.code == security.WEBSOCKET_FORBIDDEN_ORIGIN
+    assert "COBOT_CORS_ORIGINS" in closed.value.reason
     with client.websocket_connect("/api/events", headers={"Origin": OWN}) as ws:
         assert ws.receive_json()["type"] == "robot_state"
     with cors_client.websocket_connect(f"/api/events?access_token={TOKEN}", headers={"Origin": HMI}) as ws:
@@ -292,7 +295,8 @@ def test_a_configured_origin_may_change_things_with_the_token(cors_client):
                                headers={"Origin": HMI, **BEARER})
     assert created.status_code == 201, created.text
     assert created.headers["access-control-allow-origin"] == HMI
-    refused = cors_client.post("/api/demonstrations", json={"name": "evil"}, headers={"Origin": EVIL, **BEARER})
+    refused = cors_client.post("/api/demonstrations", json={"name": "evil"},
+                               headers={"Origin": EVIL, **BEARER})
     assert refused.status_code == 403
 
 
