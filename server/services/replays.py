@@ -157,14 +157,21 @@ class ReplayService:
 
     # -- servers that died ----------------------------------------------------------------
     def heartbeat(self) -> None:
-        """Tell the other servers that this one still drives its active run."""
+        """Tell the other servers that this one still drives its active run. If one of them has
+        closed it meanwhile (this server could not write its heartbeat for the stale time), the
+        run is stopped here too: the row says the robot was left stopped."""
         active = self.engine.active
         if active is None or active.status.finished:
             return
         with self.database.transaction() as session:
-            session.execute(update(ReplayRun).where(
+            written = session.execute(update(ReplayRun).where(
                 ReplayRun.id == active.run_id, ReplayRun.server_id == self.server_id,
                 ReplayRun.status.in_(REPLAY_ACTIVE_STATUSES)).values(heartbeat_at=database_now(session)))
+            closed = written.rowcount == 0 and session.scalar(
+                select(ReplayRun.status).where(ReplayRun.id == active.run_id)) == INTERRUPTED
+        if closed and not active.status.finished:
+            log.warning("replay %d was closed as interrupted by another server: stopping it", active.run_id)
+            self.engine.stop()
 
     def close_interrupted(self) -> list[int]:
         """Mark ``interrupted`` the active runs whose server died (see the module's docstring);

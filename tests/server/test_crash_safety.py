@@ -193,3 +193,31 @@ def test_a_replay_of_a_server_on_another_host_is_closed_once_its_heartbeat_is_st
         assert [service.get(i).status for i in (1, 2)] == ["interrupted", "running"]
     finally:
         database.dispose()
+
+
+def test_a_server_whose_replay_was_closed_by_another_stops_it(sqlite_url):
+    """Its heartbeat was lost (say the database was away for longer than the stale time) and
+    another server closed the run: the robot must then be stopped, as the row says."""
+    from types import SimpleNamespace
+
+    from server.db.database import Database
+    from server.db.models import ReplayRun
+    from server.services.replays import ReplayService
+
+    database = Database.open(sqlite_url)
+    try:
+        stopped = []
+        engine = SimpleNamespace(active=None, stop=lambda: stopped.append(True))
+        service = ReplayService(database, engine)
+        with database.transaction() as session:
+            session.add(ReplayRun(status="running", speed=1.0, step_indices=[0], results=[],
+                                  server_id=service.server_id))
+        engine.active = SimpleNamespace(run_id=1, status=SimpleNamespace(finished=False))
+        service.heartbeat()
+        assert stopped == []  # still ours
+        with database.transaction() as session:
+            session.get(ReplayRun, 1).status = "interrupted"
+        service.heartbeat()
+        assert stopped == [True]
+    finally:
+        database.dispose()
