@@ -149,7 +149,9 @@ def test_a_debug_log_of_a_real_server_shows_no_token(tmp_path):
         url = f"{server.url}/api/robot/state?access%5Ftoken={TOKEN}"
         assert httpx.get(url, timeout=30).status_code == 200  # accepted: so it must be blanked
         ws_url = server.url.replace("http", "ws") + "/api/events"
-        for url, headers in ((ws_url, BEARER), (f"{ws_url}?access%5Ftoken={TOKEN}", {})):
+        # a copy: Starlette's test client adds its handshake headers to the dict it is given
+        for url, headers in ((ws_url, {"Authorization": f"Bearer {TOKEN}"}),
+                             (f"{ws_url}?access%5Ftoken={TOKEN}", {})):
             with connect(url, additional_headers=headers, open_timeout=30) as ws:
                 assert json.loads(ws.recv(timeout=30))["type"] == "robot_state"
     log = server.log()
