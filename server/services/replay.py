@@ -16,7 +16,7 @@ import itertools
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from server.controllers import (
@@ -34,7 +34,7 @@ from server.controllers import (
 from server.errors import Conflict, InvalidRequest
 from server.services.events import EventBus
 from server.services.robot import RobotService
-from sim_backend.robot import MotionResult, MotionStatus
+from sim_backend.robot import MIN_SPEED, MotionResult, MotionStatus
 
 log = logging.getLogger(__name__)
 
@@ -136,8 +136,8 @@ class ReplayEngine:
         EStopEngaged (409)."""
         if not plan.indices:
             raise InvalidRequest("nothing to replay: the demonstration has no steps in that range")
-        if not 0 < plan.speed <= 1:
-            raise InvalidRequest(f"speed must be in (0, 1], got {plan.speed}")
+        if not MIN_SPEED <= plan.speed <= 1:
+            raise InvalidRequest(f"speed must be in [{MIN_SPEED:g}, 1], got {plan.speed:g}")
         for name in self.defaults.values():
             self.registry.get(name)  # a misconfigured default fails loudly, before anything moves
         for index, name in plan.overrides.items():
@@ -269,6 +269,11 @@ class ReplayEngine:
                                       cancel=cancel, speed=run.plan.speed, emit=self._emitter(run, index),
                                       holding=run.holding)
                 result = controller.execute(context)
+                interrupted = cancel.is_set() or self.robot_service.estop_engaged
+                if result.outcome is not Outcome.SUCCEEDED and interrupted:
+                    # stopped, paused or e-stopped mid-step: whatever the controller made of the
+                    # interruption (a servo's last verdict, a refused command), the step was cancelled
+                    result = replace(result, outcome=Outcome.CANCELLED)
             if result.outcome is Outcome.CANCELLED and self._pause.is_set() and not self._stop.is_set():
                 continue  # paused mid-step: redo it from where the arm is now
             if result.outcome is Outcome.CANCELLED:

@@ -208,3 +208,24 @@ def test_the_fixtures_and_an_object_off_the_table_are_reported(client, ready_rob
     fallen = next(o for o in client.get("/api/scene/objects").json() if o["name"] == name)
     assert fallen["off_table"] and fallen["center"][2] < TABLE_TOP
     client.post("/api/scene/reset", json={"preset": "default"})
+
+
+@pytest.mark.parametrize("name", ["a/b", "/", "..", ".", "tab\there", "bell\x07", "nul\x00"])
+def test_a_name_that_cannot_be_in_the_objects_url_is_422_and_adds_nothing(client, name):
+    """An object named "a/b" could not be deleted, posed or randomised afterwards (405)."""
+    before = names(client)
+    response = client.post("/api/scene/objects", json={"kind": SOME_KIND, "name": name})
+    assert response.status_code == 422, response.text
+    assert "name" in response.json()["detail"]
+    assert names(client) == before
+
+
+def test_a_name_with_other_url_characters_can_be_added_posed_and_deleted(client):
+    from urllib.parse import quote
+
+    name = "duck #2?x=1"
+    assert client.post("/api/scene/objects", json={"kind": SOME_KIND, "name": name}).status_code == 201
+    url = f"/api/scene/objects/{quote(name, safe='')}"
+    assert client.put(f"{url}/pose", json={"position": [0.45, 0.1], "yaw": 0.3}).status_code == 200
+    assert client.delete(url).status_code == 204
+    assert name not in names(client)

@@ -20,6 +20,7 @@ from pydantic import BaseModel, ValidationError
 
 from server.api.schemas import (
     archive,
+    camera,
     common,
     controllers,
     demonstrations,
@@ -45,7 +46,7 @@ JSON_LIKE = st.recursive(
     max_leaves=20)
 """What a JSON body can carry (NaN and infinity too: Python's json parses them)."""
 
-SCHEMA_MODULES = (archive, common, controllers, demonstrations, health, learning, replays, robot, scene,
+SCHEMA_MODULES = (archive, camera, common, controllers, demonstrations, health, learning, replays, robot, scene,
                   training, viewer)
 REQUEST_MODELS = sorted(
     {model for module in SCHEMA_MODULES for model in vars(module).values()

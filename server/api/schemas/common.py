@@ -7,23 +7,54 @@ field. Unknown fields are rejected too, so that a typo (``d_x``) never turns int
 
 from __future__ import annotations
 
+import re
 from datetime import datetime
 from typing import Annotated, Any, Generic, TypeVar
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat, StringConstraints
 
 from server.db.models import as_utc
-from sim_backend.robot import scaled_to_unit_length
+from sim_backend.robot import MIN_SPEED, scaled_to_unit_length
 
 Vector3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
 Quaternion = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4,
                                                  description="quaternion (x, y, z, w), not zero; "
                                                              "it is scaled to unit length")]
 Range = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2, description="[low, high]")]
-Speed = Annotated[FiniteFloat, Field(gt=0.0, le=1.0,
-                                     description="in (0, 1]: 1 is the robot's full speed")]
+Speed = Annotated[FiniteFloat, Field(ge=MIN_SPEED, le=1.0,
+                                     description=f"in [{MIN_SPEED:g}, 1]: 1 is the robot's full speed")]
 UtcDatetime = Annotated[datetime, AfterValidator(as_utc)]
 """A timestamp of a response: always with its zone (UTC), as OpenAPI's date-time requires."""
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+_CONTROL_BUT_WHITESPACE = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
+
+
+def no_control_characters(value: str) -> str:
+    """A name: one line of printable text (an archive could not carry it back otherwise)."""
+    match = _CONTROL.search(value)
+    if match:
+        raise ValueError(f"must not contain control characters (found {match.group()!r} at {match.start()})")
+    return value
+
+
+def no_control_characters_but_whitespace(value: str) -> str:
+    """A text: line breaks and tabs, but no other control characters."""
+    match = _CONTROL_BUT_WHITESPACE.search(value)
+    if match:
+        raise ValueError(f"must not contain control characters other than tab and line breaks "
+                         f"(found {match.group()!r} at {match.start()})")
+    return value
+
+
+def _path_segment(value: str) -> str:
+    if "/" in value or value in (".", ".."):
+        raise ValueError("an object's name is part of its URL (/api/scene/objects/{name}): it must not "
+                         "contain '/' nor be '.' or '..'")
+    return value
+
+
+ObjectName = Annotated[str, StringConstraints(min_length=1, max_length=64),
+                       AfterValidator(no_control_characters), AfterValidator(_path_segment)]
 
 Item = TypeVar("Item")
 

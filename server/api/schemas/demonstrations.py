@@ -7,9 +7,16 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Annotated, Protocol
 
-from pydantic import BaseModel, Field, FiniteFloat, StringConstraints, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, Field, FiniteFloat, StringConstraints, field_validator, model_validator
 
-from server.api.schemas.common import Page, RequestModel, UtcDatetime, Vector3
+from server.api.schemas.common import (
+    Page,
+    RequestModel,
+    UtcDatetime,
+    Vector3,
+    no_control_characters,
+    no_control_characters_but_whitespace,
+)
 from server.core.vocabulary import CONTROLLER_NAMES, Action, GripperAction
 from server.db.models import Demonstration, Example, Step
 from server.geometry import QUATERNION_TOLERANCE
@@ -17,8 +24,9 @@ from server.geometry import QUATERNION_TOLERANCE
 FRAMES_URL = "/api/frames"
 MAX_POSITION = 100_000  # far more steps than a demonstration has; keeps numbers sane
 
-Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)]
-Description = Annotated[str, StringConstraints(max_length=10_000)]
+Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200),
+                 AfterValidator(no_control_characters)]
+Description = Annotated[str, StringConstraints(max_length=10_000), AfterValidator(no_control_characters_but_whitespace)]
 StepPosition = Annotated[int, Field(ge=0, le=MAX_POSITION, description="0-based place in the demonstration")]
 UnitQuaternion = Annotated[list[FiniteFloat], Field(
     min_length=4, max_length=4,

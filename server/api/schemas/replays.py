@@ -8,12 +8,13 @@ from pydantic import BaseModel, Field
 
 from server.api.schemas.common import Page, RequestModel, UtcDatetime
 from server.db.models import ReplayRun
+from sim_backend.robot import MIN_SPEED
 
 
 class ReplayRequest(RequestModel):
     first: int | None = Field(None, ge=0, description="first step position (default 0)")
     last: int | None = Field(None, ge=0, description="last step position, inclusive (default: the last)")
-    speed: float = Field(1.0, gt=0, le=1, description="fraction of the speed limits")
+    speed: float = Field(1.0, ge=MIN_SPEED, le=1, description="fraction of the speed limits")
     controllers: dict[int, str] = Field(default_factory=dict,
                                         description="step id -> controller, for this run only")
     controllers_by_position: dict[int, str] = Field(
@@ -22,7 +23,7 @@ class ReplayRequest(RequestModel):
 
 
 class StepReplayRequest(RequestModel):
-    speed: float = Field(1.0, gt=0, le=1)
+    speed: float = Field(1.0, ge=MIN_SPEED, le=1)
     controller: str | None = Field(None, description="controller for this run (default: the step's)")
 
 

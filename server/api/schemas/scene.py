@@ -6,7 +6,7 @@ from typing import Annotated
 
 from pydantic import BaseModel, Field, FiniteFloat, field_validator, model_validator
 
-from server.api.schemas.common import Quaternion, Range, RequestModel, check_range, unit_quaternion
+from server.api.schemas.common import ObjectName, Quaternion, Range, RequestModel, check_range, unit_quaternion
 from sim_backend.scene import Fixture, ObjectInfo, ObjectSpec
 
 
@@ -67,7 +67,7 @@ class LibraryOut(BaseModel):
 
 class AddObjectRequest(RequestModel):
     kind: str = Field(min_length=1, description="library name, or path to a .urdf file")
-    name: str | None = Field(None, min_length=1, max_length=64)
+    name: ObjectName | None = None
     position: Annotated[list[FiniteFloat], Field(min_length=2, max_length=3)] | None = Field(
         None, description="[x, y] (resting on the table) or [x, y, z]; default a random free spot")
     yaw: FiniteFloat = 0.0
