@@ -20,7 +20,7 @@ import importlib
 import ipaddress
 import logging
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 log = logging.getLogger(__name__)
 

@@ -17,7 +17,7 @@ import asyncio
 import contextlib
 import logging
 import threading
-from typing import AsyncIterator
+from collections.abc import AsyncIterator
 
 import anyio
 from fastapi import FastAPI
@@ -27,18 +27,18 @@ from server.api.routes import api_router
 from server.api.routes.ui import mount_frontend
 from server.api.schemas.robot import RobotStateOut
 from server.api.security import install_security
+from server.controllers import GraspModel, default_registry
 from server.core.config import Settings
 from server.db.database import Database
+from server.services import training_runs
 from server.services.events import EventBus, publish_robot_state
 from server.services.frames import ThumbnailCache
 from server.services.learning import GraspModels
-from server.services import training_runs
-from server.services.training import TrainingService
-from server.controllers import GraspModel, default_registry
 from server.services.replay import ReplayEngine
 from server.services.replays import ReplayService
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
+from server.services.training import TrainingService
 from server.services.training_events import publish_training_progress
 from server.services.training_process import RunReaper, training_queue
 from server.services.viewer import Viewer

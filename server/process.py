@@ -60,7 +60,7 @@ class ServerProcess(_CobotProcess):
         self.process: subprocess.Popen | None = None
         self._log = tempfile.TemporaryFile()
 
-    def start(self, timeout: float = 90.0) -> "ServerProcess":
+    def start(self, timeout: float = 90.0) -> ServerProcess:
         """Start it and wait for ``/api/health``; RuntimeError (with its log) if it fails."""
         self.process = subprocess.Popen(
             [sys.executable, "-m", "server.cli", "serve", "--log-level", "warning"],
@@ -82,7 +82,7 @@ class ServerProcess(_CobotProcess):
         self._log.seek(0)
         return self._log.read().decode(errors="replace")
 
-    def __enter__(self) -> "ServerProcess":
+    def __enter__(self) -> ServerProcess:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -97,7 +97,7 @@ class WorkerProcess(_CobotProcess):
         self.env = {**os.environ, **(env or {})}
         self.process: subprocess.Popen | None = None
 
-    def start(self) -> "WorkerProcess":
+    def start(self) -> WorkerProcess:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "server.cli", "worker", "--log-level", "warning"], env=self.env)
         return self

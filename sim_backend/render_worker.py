@@ -17,7 +17,6 @@ import sys
 
 import numpy as np
 
-
 HIDDEN = (0.0, 0.0, -10.0)
 
 

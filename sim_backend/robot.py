@@ -29,8 +29,9 @@ from __future__ import annotations
 import abc
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, Sequence, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -272,7 +273,7 @@ class Robot(abc.ABC):
         return None
 
     # -- convenience -----------------------------------------------------------------------
-    def __enter__(self) -> "Robot":
+    def __enter__(self) -> Robot:
         self.connect()
         return self
 

@@ -9,9 +9,10 @@ can mirror the scene.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Iterable, Protocol, Sequence, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pybullet as p
@@ -169,7 +170,7 @@ class SimulatedScene(Protocol):
     does; a real arm does not). Scene edits move objects, never the arm."""
 
     def list_objects(self) -> list[ObjectInfo]: ...
-    def fixtures(self) -> list["Fixture"]: ...
+    def fixtures(self) -> list[Fixture]: ...
     def get_object(self, name: str) -> ObjectInfo: ...
     def add_object(self, kind: str, name: str | None = None, position: Sequence[float] | None = None,
                    yaw: float = 0.0, scale: float | None = None) -> ObjectInfo: ...

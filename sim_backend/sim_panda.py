@@ -24,9 +24,10 @@ import math
 import queue
 import threading
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
-from typing import Callable, Sequence, TypeVar
+from typing import TypeVar
 
 import numpy as np
 import pybullet as p
@@ -131,10 +132,10 @@ class _Motion:
         self.result: MotionResult | None = None
         self.start_time = 0.0
 
-    def begin(self, sim: "SimPanda") -> None:
+    def begin(self, sim: SimPanda) -> None:
         self.start_time = sim._sim_time
 
-    def tick(self, sim: "SimPanda") -> MotionResult | None:
+    def tick(self, sim: SimPanda) -> MotionResult | None:
         """Command the motors for this step; return a result when the motion is over."""
         raise NotImplementedError
 
@@ -154,7 +155,7 @@ class _TrajectoryMotion(_Motion):
         self.settle_timeout = settle_timeout
         self.details = details or {}
 
-    def tick(self, sim: "SimPanda") -> MotionResult | None:
+    def tick(self, sim: SimPanda) -> MotionResult | None:
         t = sim._sim_time - self.start_time
         q_ref, qd_ref = self.trajectory.sample(t)
         sim._command_arm(q_ref, qd_ref)
@@ -175,7 +176,7 @@ class _VelocityMotion(_Motion):
 
     kind = "velocity"
 
-    def __init__(self, sim: "SimPanda") -> None:
+    def __init__(self, sim: SimPanda) -> None:
         super().__init__()
         self.target_twist = np.zeros(6)
         self.twist = np.zeros(6)
@@ -190,7 +191,7 @@ class _VelocityMotion(_Motion):
         self.target_twist = twist
         self.expires_at = expires_at
 
-    def tick(self, sim: "SimPanda") -> MotionResult | None:
+    def tick(self, sim: SimPanda) -> MotionResult | None:
         cfg = sim.config
         dt = cfg.time_step
         if sim._sim_time >= self.expires_at:
@@ -245,12 +246,12 @@ class _GripperMotion(_Motion):
         self.timeout = timeout
         self.still_steps = 0
 
-    def begin(self, sim: "SimPanda") -> None:
+    def begin(self, sim: SimPanda) -> None:
         super().begin(sim)
         positions, _ = sim._finger_states()
         self.from_position = float(np.mean(positions))
 
-    def tick(self, sim: "SimPanda") -> MotionResult | None:
+    def tick(self, sim: SimPanda) -> MotionResult | None:
         t = sim._sim_time - self.start_time
         # Each finger's target moves at the gripper speed toward half the target width.
         goal = self.width / 2

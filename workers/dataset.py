@@ -44,7 +44,8 @@ moves an off-centre grasp point to the other side of the object.
 from __future__ import annotations
 
 import math
-from typing import Literal, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import Literal, NamedTuple
 
 import cv2
 import numpy as np

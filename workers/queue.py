@@ -16,8 +16,9 @@ Usage::
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Protocol
 
 from huey import Huey, RedisHuey, SqliteHuey
 

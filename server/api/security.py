@@ -24,7 +24,8 @@ from __future__ import annotations
 import logging
 import re
 import secrets
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 from urllib.parse import parse_qsl
 
 from fastapi import FastAPI

@@ -36,16 +36,16 @@ from tqdm import tqdm
 
 from server.bench.common import machine_description, write_json
 from server.controllers import DEFAULT_CONTROLLERS, GraspModel, default_registry
-from server.geometry import rotate_vector
 from server.db.database import Database
+from server.geometry import rotate_vector
 from server.services import demonstrations as store
+from server.services import training_runs as runs
 from server.services.learning import GraspModels
 from server.services.replay import ReplayEngine
 from server.services.replays import ReplayService
 from server.services.robot import RobotService
 from sim_backend.robot import Pose
 from sim_backend.sim_panda import SimPanda, SimPandaConfig, top_down_orientation
-from server.services import training_runs as runs
 
 DEFAULT_OBJECTS = ("mug", "duck", "teddy", "jenga", "blob_purple", "blob_mauve", "blob_green")
 DEMONSTRATED_AT = (0.5, 0.0)
@@ -73,7 +73,7 @@ class Workcell:
     replays: ReplayService
 
     @classmethod
-    def open(cls, data_dir: Path) -> "Workcell":
+    def open(cls, data_dir: Path) -> Workcell:
         robot = SimPanda(SimPandaConfig(realtime=False, lockstep=True, scene_preset="empty"))
         robot.connect()
         database = Database.open(f"sqlite:///{data_dir / 'bench.db'}")

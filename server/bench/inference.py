@@ -30,7 +30,6 @@ import torch
 from tqdm import tqdm
 
 from server.bench.common import machine_description, write_json
-
 from server.bench.train import load_average
 from workers.graspnet import GraspNet, best_grasp, frame_to_tensor, heat_map, prepare_for_inference
 

@@ -26,7 +26,7 @@ import statistics
 import sys
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from tqdm import tqdm
@@ -74,7 +74,7 @@ class Sweeper:
             self.moves += 1
             i += 1
 
-    def __enter__(self) -> "Sweeper":
+    def __enter__(self) -> Sweeper:
         self.thread.start()
         return self
 

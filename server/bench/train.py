@@ -30,7 +30,6 @@ import torch
 from tqdm import tqdm
 
 from server.bench.common import machine_description, write_json
-
 from workers import synthetic
 from workers.dataset import angle_label
 from workers.graspnet import best_grasp, heat_map, model_from_bytes, pixel_to_cell, prepare_for_inference

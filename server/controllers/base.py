@@ -23,8 +23,9 @@ from __future__ import annotations
 import abc
 import enum
 import threading
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, ClassVar, Sequence
+from typing import ClassVar
 
 from server.core.vocabulary import ACTIONS
 from sim_backend.robot import Pose, Robot
@@ -120,7 +121,7 @@ HasModel = Callable[[str, int], bool]
 """``has_model(kind, step_id)``: whether the step has a trained model (a checkpoint) of ``kind``."""
 
 
-def unmet_needs(needs: Needs, step: "StepTarget", robot: Robot, has_model: HasModel) -> list[str]:
+def unmet_needs(needs: Needs, step: StepTarget, robot: Robot, has_model: HasModel) -> list[str]:
     """What ``step`` lacks of ``needs`` on ``robot``, one phrase each ("a trained graspnet model
     (train the step first)"); empty when it can run."""
     missing = []

@@ -21,7 +21,8 @@ aligns on the mean of nine such readings, steadier than one (:func:`fine_turn`).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import torch

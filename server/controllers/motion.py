@@ -3,10 +3,9 @@ perform the step's gripper action."""
 
 from __future__ import annotations
 
+from server.controllers.base import Controller, Outcome, StepContext, StepResult
 from sim_backend.robot import MotionRefused, MotionResult, MotionStatus, RobotError
 from sim_backend.safety import EStopEngaged
-
-from server.controllers.base import Controller, Outcome, StepContext, StepResult
 
 
 def error_outcome(context: StepContext, error: RobotError) -> Outcome:

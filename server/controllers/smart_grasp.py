@@ -24,8 +24,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,7 +41,13 @@ from server.controllers.base import (
 )
 from server.controllers.depth import approach_clearance, project
 from server.controllers.grasp_perception import WRIST_JOINT, Reading
-from server.controllers.grasp_servo import GraspServo, ServoConfig, ServoObservation, ServoView, model_threshold
+from server.controllers.grasp_servo import (
+    GraspServo,
+    ServoConfig,
+    ServoObservation,
+    ServoView,
+    model_threshold,
+)
 from server.controllers.motion import CartesianController, error_outcome, finish_step
 from server.core.vocabulary import CONTROLLER_ACTIONS
 from server.geometry import quaternion_conjugate, relative_target, rotate_vector

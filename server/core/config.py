@@ -132,7 +132,7 @@ class Settings(BaseSettings):
         return value
 
     @model_validator(mode="after")
-    def _workspace_is_a_box(self) -> "Settings":
+    def _workspace_is_a_box(self) -> Settings:
         if not all(lo < hi for lo, hi in zip(self.workspace_lower, self.workspace_upper)):
             raise ValueError(f"COBOT_WORKSPACE_LOWER {list(self.workspace_lower)} must be below "
                              f"COBOT_WORKSPACE_UPPER {list(self.workspace_upper)} on every axis")
@@ -147,7 +147,7 @@ class Settings(BaseSettings):
         return SafetyLimits(workspace=self.workspace, speed_limit=self.speed_limit)
 
     @model_validator(mode="after")
-    def _default_database_url(self) -> "Settings":
+    def _default_database_url(self) -> Settings:
         if self.database_url is None:
             self.database_url = f"sqlite:///{self.data_dir / 'cobot.db'}"
         return self

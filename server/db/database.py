@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Iterator
 
 from sqlalchemy.orm import Session
 
@@ -30,7 +30,7 @@ class Database:
         self.read_sessions = make_session_factory(self.read_engine)
 
     @classmethod
-    def open(cls, url: str) -> "Database":
+    def open(cls, url: str) -> Database:
         """Upgrade the schema at ``url`` to head, then connect."""
         upgrade(url)
         return cls(url)

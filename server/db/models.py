@@ -7,7 +7,7 @@ and quaternion (x, y, z, w), both in the robot base frame.
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from sqlalchemy import (
     JSON,
@@ -39,13 +39,13 @@ NAMING = {
 
 
 def utcnow() -> datetime:
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def as_utc(value: datetime) -> datetime:
     """A timestamp read back from the database, with its zone: SQLite returns them without
     one, and they were written in UTC."""
-    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value
+    return value.replace(tzinfo=UTC) if value.tzinfo is None else value
 
 
 class Base(DeclarativeBase):
@@ -74,7 +74,7 @@ class Demonstration(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
 
-    steps: Mapped[list["Step"]] = relationship(
+    steps: Mapped[list[Step]] = relationship(
         back_populates="demonstration", order_by="Step.position", cascade="all, delete-orphan",
         passive_deletes=True,
     )
@@ -111,7 +111,7 @@ class Step(Base):
 
     demonstration: Mapped[Demonstration] = relationship(back_populates="steps")
     frame: Mapped[Frame | None] = relationship()
-    examples: Mapped[list["Example"]] = relationship(
+    examples: Mapped[list[Example]] = relationship(
         back_populates="step", order_by="Example.id", cascade="all, delete-orphan", passive_deletes=True)
 
 

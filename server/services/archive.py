@@ -31,7 +31,7 @@ import struct
 import zipfile
 import zlib
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from pydantic import ValidationError
 from sqlalchemy import select
@@ -93,7 +93,7 @@ def export_demonstration(session: Session, demonstration_id: int) -> bytes:
     by_id = {frame.id: frame for frame in session.scalars(select(Frame).where(Frame.id.in_(set(frame_ids))))}
     used = [by_id[i] for i in dict.fromkeys(frame_ids)]  # each once, in order of first use
 
-    exported_at = datetime.now(timezone.utc)
+    exported_at = datetime.now(UTC)
     manifest = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
@@ -140,7 +140,7 @@ def _step_entry(step: Step, frames_by_id: dict[int, Frame]) -> dict:
 
 
 def _iso(value: datetime) -> str:
-    return (value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value).isoformat()
+    return (value.replace(tzinfo=UTC) if value.tzinfo is None else value).isoformat()
 
 
 def _entry(name: str, stamp: tuple, compression: int) -> zipfile.ZipInfo:

@@ -103,7 +103,7 @@ class FrameEntry(ManifestModel):
     height: int = Field(ge=1)
 
     @model_validator(mode="after")
-    def _sane_size(self) -> "FrameEntry":
+    def _sane_size(self) -> FrameEntry:
         if self.width * self.height > MAX_FRAME_PIXELS:
             raise ValueError(f"a frame of {self.width}x{self.height} pixels is larger than 1920x1080")
         return self

@@ -11,8 +11,8 @@ import contextlib
 import logging
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Iterator
 
 import cv2
 import numpy as np
@@ -109,7 +109,7 @@ class CameraStream:
 
     # -- continuous rendering while stream clients are connected -----------------------------
     @contextlib.contextmanager
-    def consumer(self) -> Iterator["CameraStream"]:
+    def consumer(self) -> Iterator[CameraStream]:
         """Keep frames coming (at the frame rate) for as long as the block runs."""
         with self._state_lock:
             if self._closed.is_set():

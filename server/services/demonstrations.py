@@ -16,9 +16,10 @@ of the statement.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 from sqlalchemy import delete, func, select, update
@@ -26,7 +27,7 @@ from sqlalchemy.orm import Session, selectinload
 
 from server.core.vocabulary import ACTIONS, CONTROLLER_ACTIONS, CONTROLLER_NAMES, controller_runs
 from server.db.models import Demonstration, Example, Step, utcnow
-from server.errors import MAX_ID, InvalidRequest, NotFound, check_id
+from server.errors import InvalidRequest, NotFound, check_id
 from server.geometry import QUATERNION_TOLERANCE
 from server.services import frames
 from sim_backend.kinematics import JOINT_LOWER, JOINT_UPPER, Workspace
@@ -59,7 +60,7 @@ class Snapshot:
     height: int = 0
 
     @classmethod
-    def of(cls, state: RobotState, rgb: np.ndarray | None) -> "Snapshot":
+    def of(cls, state: RobotState, rgb: np.ndarray | None) -> Snapshot:
         """A snapshot of ``state`` with the camera image ``rgb`` PNG-encoded (done here, before any
         transaction starts, so that the database is not locked while it is encoded)."""
         png = frames.encode_png(rgb) if rgb is not None else None

@@ -17,8 +17,9 @@ import logging
 import math
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Literal
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -32,8 +33,16 @@ from server.services import frames
 from server.services import training_runs as runs
 from server.services.training_kinds import check_trainable, load_training_data
 from workers.dataset import SampleGenerator, object_symmetry, preview_grid
-from workers.graspnet import (CROP, GraspNet, Grasp, best_grasp, cell_to_pixel, heat_map, model_from_bytes,
-                              prepare_for_inference)
+from workers.graspnet import (
+    CROP,
+    Grasp,
+    GraspNet,
+    best_grasp,
+    cell_to_pixel,
+    heat_map,
+    model_from_bytes,
+    prepare_for_inference,
+)
 
 log = logging.getLogger(__name__)
 

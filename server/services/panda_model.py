@@ -12,9 +12,9 @@ import functools
 import io
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pybullet_data
@@ -160,7 +160,7 @@ def panda_model() -> PandaModel:
     return PandaModel()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def mesh_glb(path: Path) -> bytes:
     """The mesh file (OBJ with its materials) as binary glTF, read once per process. Meshes
     without a material of their own (the base and the wrist) are drawn Franka white."""

@@ -16,8 +16,8 @@ import itertools
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from server.controllers import (
     DEFAULT_CONTROLLERS,

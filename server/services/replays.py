@@ -3,7 +3,7 @@ list and read past runs."""
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from sqlalchemy import func, select, update
 
@@ -11,7 +11,8 @@ from server.controllers import StepTarget
 from server.db.database import Database
 from server.db.models import Demonstration, ReplayRun, Step
 from server.errors import Conflict, InvalidRequest, NotFound, check_id
-from server.services.replay import ReplayEngine, ReplayPlan, ReplayRun as RunState
+from server.services.replay import ReplayEngine, ReplayPlan
+from server.services.replay import ReplayRun as RunState
 
 
 def step_target(step: Step) -> StepTarget:
@@ -83,7 +84,7 @@ class ReplayService:
             with self.database.transaction() as session:
                 refused = session.get(ReplayRun, run_id)
                 refused.status, refused.error = "refused", str(exc)
-                refused.finished_at = datetime.now(timezone.utc)
+                refused.finished_at = datetime.now(UTC)
             raise
         return self.get(run_id)
 
@@ -111,7 +112,7 @@ class ReplayService:
             row.current_index = run.current_index
             row.error = run.error
             if run.finished_at is not None:
-                row.finished_at = datetime.fromtimestamp(run.finished_at, timezone.utc)
+                row.finished_at = datetime.fromtimestamp(run.finished_at, UTC)
 
     # -- reading ---------------------------------------------------------------------------
     def get(self, run_id: int) -> ReplayRun:

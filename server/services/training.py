@@ -13,18 +13,19 @@ Usage::
 from __future__ import annotations
 
 import logging
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from pydantic import BaseModel, ValidationError
 from sqlalchemy.orm import Session
 
+from server.api.schemas.training import TrainingRunOut
 from server.db.database import Database
 from server.db.models import TrainingRun
 from server.errors import InvalidRequest, check_id, describe_validation_errors
 from server.services import training_runs as runs
 from server.services.events import EventBus
 from server.services.training_kinds import DEFAULT_KIND, get_kind
-from server.api.schemas.training import TrainingRunOut
 from workers.queue import TrainingQueue
 
 log = logging.getLogger(__name__)

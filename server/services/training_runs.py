@@ -37,12 +37,11 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from datetime import datetime, timedelta
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from pydantic import BaseModel
-
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
@@ -278,7 +277,7 @@ class _Reporter:
         self._lock = threading.Lock()  # one write at a time from this worker
         self._thread = threading.Thread(target=self._run, name=f"training-run-{run_id}", daemon=True)
 
-    def __enter__(self) -> "_Reporter":
+    def __enter__(self) -> _Reporter:
         self._thread.start()
         return self
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import warnings
+from datetime import UTC
 
 import pytest
 
@@ -156,8 +157,7 @@ def demonstration_snapshot():
     from server.db.models import Demonstration
 
     def utc(value):
-        from datetime import timezone
-        return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value
 
     def frame(f):
         return None if f is None else {"sha256": f.sha256, "png": f.png, "width": f.width, "height": f.height}

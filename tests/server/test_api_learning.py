@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from server.db.models import Step
-from server.services.frames import decode_png
 from server.services import training_runs as runs
+from server.services.frames import decode_png
 from workers.graspnet import best_grasp, cell_to_pixel, heat_map, model_from_bytes
 
 FRAME = (480, 640)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import time
 
 import pytest
-
 from fastapi.testclient import TestClient
 
 from server.main import create_app

@@ -13,9 +13,8 @@ from sqlalchemy import update
 
 from server.db.database import Database
 from server.db.models import TrainingRun, utcnow
-from server.services.training_events import TrainingWatcher, publish_training_progress
 from server.services import training_runs as runs
-
+from server.services.training_events import TrainingWatcher, publish_training_progress
 
 # -- through the WebSocket, with a real run on the embedded consumer --------------------------
 

@@ -17,8 +17,8 @@ from server.errors import Conflict, InvalidRequest, NotFound
 from server.services import demonstrations as store
 from server.services import training_runs as runs
 from server.services.training_kinds import RunKind, load_training_data, register_kind
-from workers.training import Checkpoint, TrainingResult
 from workers.graspnet import GraspNet, state_dict_from_bytes
+from workers.training import Checkpoint, TrainingResult
 
 
 @pytest.fixture

@@ -44,7 +44,7 @@ class RedisServer:
         self.process: subprocess.Popen | None = None
         self._log = open(directory / "redis.log", "ab")
 
-    def start(self, timeout: float = 20.0) -> "RedisServer":
+    def start(self, timeout: float = 20.0) -> RedisServer:
         import redis
 
         self.process = subprocess.Popen(
@@ -113,7 +113,7 @@ class PostgresServer:
             raise RuntimeError(f"{' '.join(command)} failed ({result.returncode}):\n{result.stdout}"
                                f"\n{result.stderr}\n{self.log()[-2000:]}")
 
-    def init(self) -> "PostgresServer":
+    def init(self) -> PostgresServer:
         self._run(str(self.bindir / "initdb"), "-D", str(self.data), "-A", "trust", "-U", "postgres",
                   "-E", "UTF8", "--no-sync")
         with open(self.data / "postgresql.conf", "a") as conf:

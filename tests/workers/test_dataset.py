@@ -4,10 +4,9 @@ import cv2
 import numpy as np
 import pytest
 import torch
-
-from workers import synthetic
 from torch.nn import functional as F
 
+from workers import synthetic
 from workers.dataset import (
     KIND_HARD_NEGATIVE,
     KIND_NEGATIVE,

@@ -19,8 +19,8 @@ from workers.graspnet import (
     model_from_bytes,
     model_to_bytes,
     pixel_to_cell,
-    prepare_for_inference,
     predict,
+    prepare_for_inference,
 )
 
 

@@ -13,8 +13,8 @@ from server.core.config import Settings
 from server.db.database import Database
 from server.process import WorkerProcess
 from server.services import training_runs as runs
-from workers.graspnet import model_from_bytes
 from server.services.training_process import RunReaper, training_queue
+from workers.graspnet import model_from_bytes
 
 
 @pytest.fixture

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from workers import synthetic
-from workers.graspnet import model_from_bytes, model_to_bytes, GraspNet
+from workers.graspnet import GraspNet, model_from_bytes, model_to_bytes
 from workers.training import Checkpoint, TrainingConfig, train
 
 # Short runs: small batches, a small held-out set.

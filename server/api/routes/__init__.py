@@ -2,9 +2,21 @@
 
 from fastapi import APIRouter
 
-from server.api.routes import archive
-from server.api.routes import camera, controllers, events, health, replays, robot, scene
-from server.api.routes import demonstrations, frames, learning, training, viewer
+from server.api.routes import (
+    archive,
+    camera,
+    controllers,
+    demonstrations,
+    events,
+    frames,
+    health,
+    learning,
+    replays,
+    robot,
+    scene,
+    training,
+    viewer,
+)
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)

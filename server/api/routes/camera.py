@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from typing import AsyncIterator, Literal
+from collections.abc import AsyncIterator
+from typing import Literal
 
 import anyio
 from fastapi import APIRouter, Query, Response

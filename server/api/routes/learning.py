@@ -9,9 +9,9 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Query, Request, Response
 
 from server.api.deps import ReadSessionDep, RobotServiceDep
+from server.api.schemas.learning import GraspOut, HeatMapOut
 from server.errors import NotFound
 from server.services import frames, learning
-from server.api.schemas.learning import GraspOut, HeatMapOut
 from workers.graspnet import CROP, STRIDE, Grasp
 
 router = APIRouter(prefix="/demonstrations/{demonstration_id}/steps/{step_id}", tags=["training"])

@@ -11,8 +11,8 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
 
 from server.api.deps import IdFilterQuery, LimitQuery, OffsetQuery, SessionDep, TrainingDep
-from server.services import demonstrations as store
 from server.api.schemas.training import TrainingKindOut, TrainingRunList, TrainingRunOut, TrainRequest
+from server.services import demonstrations as store
 from server.services.training_kinds import get_kind, kind_names
 
 router = APIRouter(tags=["training"])

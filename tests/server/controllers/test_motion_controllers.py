@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import threading
 
 import numpy as np
@@ -19,6 +18,7 @@ from server.controllers import (
 from sim_backend.sim_panda import top_down_orientation
 
 from .conftest import OBJECT, in_bin
+
 
 def replay(robot, steps, controller_for) -> list:
     registry = default_registry()

@@ -32,7 +32,6 @@ from server.geometry import (
 )
 from sim_backend.robot import Pose
 from sim_backend.sim_panda import SimPanda, SimPandaConfig
-from workers.graspnet import GraspNet, prepare_for_inference
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 

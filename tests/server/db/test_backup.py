@@ -44,7 +44,7 @@ class Recorder:
         except BaseException as exc:  # noqa: BLE001 - the test reports it
             self.error = exc
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         self._thread.start()
         return self
 
