@@ -48,14 +48,14 @@ class Workspace:
     upper: tuple[float, float, float] = (0.85, 0.65, 0.85)
 
     def contains(self, position, margin: float = 1e-6) -> bool:
-        return all(lo - margin <= v <= hi + margin for v, lo, hi in zip(position, self.lower, self.upper))
+        return all(lo - margin <= v <= hi + margin for v, lo, hi in zip(position, self.lower, self.upper, strict=False))
 
     def clamp(self, position) -> np.ndarray:
         return np.clip(np.asarray(position, float), self.lower, self.upper)
 
     def describe_violation(self, position) -> str:
         parts = []
-        for axis, v, lo, hi in zip("xyz", position, self.lower, self.upper):
+        for axis, v, lo, hi in zip("xyz", position, self.lower, self.upper, strict=False):
             if v < lo or v > hi:
                 parts.append(f"{axis} = {v:.3f} m is outside [{lo:.3f}, {hi:.3f}]")
         return "; ".join(parts)
@@ -90,7 +90,7 @@ class PandaKinematics:
         return Pose(tuple(state[4]), tuple(state[5]))
 
     def _set_locked(self, q) -> None:
-        for j, v in zip(ARM_JOINTS, q):
+        for j, v in zip(ARM_JOINTS, q, strict=False):
             p.resetJointState(self._body, j, float(v), physicsClientId=self._client)
 
     # -- inverse ---------------------------------------------------------------------------

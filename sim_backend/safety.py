@@ -103,7 +103,7 @@ class SafetyLimits:
         if not 0.0 < self.speed_limit <= 1.0:
             raise ValueError(f"speed_limit must be in (0, 1], got {self.speed_limit}")
         lower, upper = self.workspace.lower, self.workspace.upper
-        if not all(lo < hi for lo, hi in zip(lower, upper)):
+        if not all(lo < hi for lo, hi in zip(lower, upper, strict=False)):
             raise ValueError(f"the workspace's lower corner {lower} must be below its upper corner {upper} "
                              "on every axis")
 
@@ -162,7 +162,7 @@ class SafeRobot(Robot):
     def _check_joint_limits(self, q: np.ndarray) -> None:
         lower, upper = np.asarray(self.limits.joint_lower), np.asarray(self.limits.joint_upper)
         bad = [f"joint {i + 1} = {v:.3f} rad is outside [{lo:.4f}, {hi:.4f}]"
-               for i, (v, lo, hi) in enumerate(zip(q, lower, upper)) if not lo <= v <= hi]
+               for i, (v, lo, hi) in enumerate(zip(q, lower, upper, strict=False)) if not lo <= v <= hi]
         if bad:
             raise MotionRefused("; ".join(bad))
 

@@ -350,7 +350,7 @@ class SimPanda(Robot):
         # Inertia from the collision shapes: the URDF's own inertia tensors make the wrist
         # joints ring for a second after an abrupt stop.
         self.robot_body = p.loadURDF(PANDA_URDF, useFixedBase=True, physicsClientId=c)
-        for j, v in zip(ARM_JOINTS, READY_POSE):
+        for j, v in zip(ARM_JOINTS, READY_POSE, strict=True):
             p.resetJointState(self.robot_body, j, float(v), physicsClientId=c)
         # Bullet keeps one velocity cap per multibody, not per joint: set it to the fastest
         # joint's limit; trajectories respect each joint's own limit.
@@ -850,7 +850,7 @@ class SimPanda(Robot):
     def _check_joint_limits(self, q: np.ndarray) -> None:
         if not within_joint_limits(q):
             bad = [f"joint {i + 1} = {v:.3f} rad is outside [{lo:.4f}, {hi:.4f}]"
-                   for i, (v, lo, hi) in enumerate(zip(q, JOINT_LOWER, JOINT_UPPER)) if not lo <= v <= hi]
+                   for i, (v, lo, hi) in enumerate(zip(q, JOINT_LOWER, JOINT_UPPER, strict=False)) if not lo <= v <= hi]
             raise MotionRefused("; ".join(bad))
 
     def _check_workspace(self, position, what: str) -> None:

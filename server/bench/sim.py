@@ -91,7 +91,7 @@ def windows(seconds: float, sample: Callable[[], tuple[float, ...]], label: str)
     for _ in tqdm(range(int(seconds)), desc=label, unit="s", leave=False):
         time.sleep(1.0)
         wall, current = time.perf_counter(), sample()
-        rates.append(tuple((c - p) / (wall - previous_wall) for c, p in zip(current, previous)))
+        rates.append(tuple((c - p) / (wall - previous_wall) for c, p in zip(current, previous, strict=True)))
         previous_wall, previous = wall, current
     return rates
 

@@ -113,8 +113,9 @@ def run(argv: list[str]) -> int:
                   leave=False) as bar:
             result = train([frame], config.model_copy(update={"seed": i}),
                            on_progress=lambda it, loss: (bar.update(1), bar.set_postfix(loss=f"{loss:.4f}")),
-                           on_checkpoint=lambda c: checkpoints.append(
-                               (c.iteration, time.perf_counter() - started, c.state_dict)))
+                           # train() calls these before this iteration ends
+                           on_checkpoint=lambda c: checkpoints.append(  # noqa: B023 - see above
+                               (c.iteration, time.perf_counter() - started, c.state_dict)))  # noqa: B023
         entry = {"timings": result.timings, "metrics": result.metrics, "final_loss": result.loss_curve[-1]}
         if not args.frame:
             entry["placement_check"] = placement_check(result.state_dict)

@@ -124,7 +124,7 @@ def turn_estimates(model: GraspNet, rgb: np.ndarray, x: float, y: float, betas: 
         out = model(windows)[:, :, 0, 0]
     phi = decode_angle(out[:, 1], out[:, 2])
     usable = (phi.abs() < PHI_LIMIT - 0.1) & (out[:, 0] >= min_quality)
-    return [wrap_angle(float(b - f)) for b, f, ok in zip(betas, phi, usable) if ok]
+    return [wrap_angle(float(b - f)) for b, f, ok in zip(betas, phi, usable, strict=True) if ok]
 
 
 def turn_candidates(model: GraspNet, rgb: np.ndarray, x: float, y: float, min_quality: float = 0.3,

@@ -133,7 +133,7 @@ class Settings(BaseSettings):
 
     @model_validator(mode="after")
     def _workspace_is_a_box(self) -> Settings:
-        if not all(lo < hi for lo, hi in zip(self.workspace_lower, self.workspace_upper)):
+        if not all(lo < hi for lo, hi in zip(self.workspace_lower, self.workspace_upper, strict=True)):
             raise ValueError(f"COBOT_WORKSPACE_LOWER {list(self.workspace_lower)} must be below "
                              f"COBOT_WORKSPACE_UPPER {list(self.workspace_upper)} on every axis")
         return self

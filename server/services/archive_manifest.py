@@ -77,7 +77,7 @@ def _inside_workspace(value: list[float]) -> list[float]:
 def _within_joint_limits(value: list[float]) -> list[float]:
     problems = [
         f"joint {i + 1} = {q:.4f} rad is outside [{lo:.4f}, {hi:.4f}]"
-        for i, (q, lo, hi) in enumerate(zip(value, JOINT_LOWER, JOINT_UPPER))
+        for i, (q, lo, hi) in enumerate(zip(value, JOINT_LOWER, JOINT_UPPER, strict=False))
         if not lo - JOINT_TOLERANCE <= q <= hi + JOINT_TOLERANCE
     ]
     if problems:

@@ -136,7 +136,7 @@ class PandaModel:
 
     def link_poses(self, joint_positions: Sequence[float], gripper_width: float = 0.0) -> dict[str, np.ndarray]:
         """Every link's pose for the 7 arm joint angles (radians) and the gripper width (metres)."""
-        values = dict(zip(ARM_JOINT_NAMES, map(float, joint_positions)))
+        values = dict(zip(ARM_JOINT_NAMES, map(float, joint_positions), strict=False))
         for name in FINGER_JOINT_NAMES:
             values[name] = max(0.0, float(gripper_width)) / 2.0
         poses = {self.root: np.eye(4)}

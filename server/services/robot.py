@@ -297,7 +297,10 @@ class RobotService:
 
     def gripper(self, action: str, width: float | None = None, wait: bool = True) -> MotionRecord:
         if action == "open":
-            run: Callable[[], GripperResult] = lambda: self.robot.open_gripper(width)
+            def open_gripper() -> GripperResult:
+                return self.robot.open_gripper(width)
+
+            run: Callable[[], GripperResult] = open_gripper
         elif action == "close":
             if width is not None:
                 raise MotionRefused("width is only used when opening the gripper")

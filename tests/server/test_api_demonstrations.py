@@ -144,7 +144,7 @@ def test_pick_and_place_recorded_through_the_api_reads_back_identically(api, rob
     recorded.append(record(client, demo["id"], "place"))
 
     # Each step is the robot as it stood when recorded; pick and place then moved the gripper.
-    for step, state in zip(recorded, states):
+    for step, state in zip(recorded, states, strict=True):
         np.testing.assert_allclose(step["ee_position"], state["ee_pose"]["position"], atol=MM)
         np.testing.assert_allclose(step["joint_positions"], state["joint_positions"], atol=1e-3)
         assert abs(np.dot(step["ee_orientation"], state["ee_pose"]["orientation"])) > 1 - 1e-6
@@ -165,7 +165,7 @@ def test_pick_and_place_recorded_through_the_api_reads_back_identically(api, rob
     assert [s["action"] for s in stored["steps"]] == ["move", "pick", "move", "place"]
     keys = ("id", "action", "controller", "ee_position", "ee_orientation", "joint_positions",
             "gripper_width", "frame_id", "frame_url", "thumbnail_url")
-    for step, ack in zip(stored["steps"], recorded):
+    for step, ack in zip(stored["steps"], recorded, strict=True):
         assert {k: step[k] for k in keys} == {k: ack[k] for k in keys}  # exactly, not approximately
         assert step["example_count"] == 0
     assert stored["steps"][1]["controller"] == "smart_grasp" and stored["steps"][0]["controller"] is None

@@ -133,7 +133,7 @@ def test_each_step_of_the_open_demonstration_is_a_labelled_frame(viewer_app, vie
 
     steps = wait_for(shown, 10, "three step frames")
     assert [s["label"] for s in steps] == ["1 move", "2 pick", "3 place"]
-    for frame, step in zip(steps, recorded):
+    for frame, step in zip(steps, recorded, strict=True):
         np.testing.assert_allclose(frame["position"], step["ee_position"], atol=1e-9)
         np.testing.assert_allclose(frame["wxyz"], [step["ee_orientation"][3], *step["ee_orientation"][:3]],
                                    atol=1e-9)

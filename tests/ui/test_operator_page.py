@@ -24,7 +24,7 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     for key, axis, sign in (("ArrowUp", 0, 1), ("a", 1, 1), ("r", 2, 1), ("f", 2, -1)):
         before = lab.ee_position()
         page.keyboard.press(key)
-        wait_until(lambda: sign * (lab.ee_position()[axis] - before[axis]) > 0.015,
+        wait_until(lambda: sign * (lab.ee_position()[axis] - before[axis]) > 0.015,  # noqa: B023 - polled now
                    what=f"the jog of {key}")
         wait_until(lambda: not api.get("/api/robot/state").json()["moving"], what="the jog to end")
     yaw_before = api.get("/api/robot/state").json()["ee_pose"]["rpy"][2]
@@ -81,7 +81,7 @@ def test_help_overlay_lists_every_shortcut_and_buttons_show_theirs(page, screens
     expect(overlay).to_be_visible()
     rows = overlay.locator("tbody tr")
     expect(rows).to_have_count(len(shortcuts))
-    for shortcut, row in zip(shortcuts, rows.all()):
+    for shortcut, row in zip(shortcuts, rows.all(), strict=True):
         assert row.get_attribute("data-shortcut") == shortcut["action"]
         expect(row).to_contain_text(shortcut["label"])
         assert row.locator("kbd").count() == len(shortcut["keys"])

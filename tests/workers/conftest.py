@@ -57,9 +57,9 @@ class RedisServer:
             try:
                 client.ping()
                 return self
-            except redis.RedisError:
+            except redis.RedisError as exc:
                 if self.process.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError(f"redis-server did not start:\n{self.log()[-2000:]}")
+                    raise RuntimeError(f"redis-server did not start:\n{self.log()[-2000:]}") from exc
                 time.sleep(0.05)
             finally:
                 client.close()

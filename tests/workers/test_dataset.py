@@ -39,7 +39,7 @@ def test_a_positive_is_the_centre_crop_rotated_as_opencv_rotates(hover):
     frame, _ = hover
     samples = SampleGenerator([frame], config=SampleConfig(**STILL)).generate(6, g(), n_positive=6, jitter=False)
     centre = ((frame.shape[1] - 1) / 2, (frame.shape[0] - 1) / 2)
-    for image, theta in zip(samples.images, samples.rotation.tolist()):
+    for image, theta in zip(samples.images, samples.rotation.tolist(), strict=True):
         matrix = cv2.getRotationMatrix2D(centre, math.degrees(theta), 1.0)  # positive = counter-clockwise
         matrix[:, 2] -= (centre[0] - (CROP - 1) / 2, centre[1] - (CROP - 1) / 2)
         expected = cv2.warpAffine(frame, matrix, (CROP, CROP), flags=cv2.INTER_LINEAR).astype(np.float32)
@@ -64,7 +64,7 @@ def test_a_rotated_object_looks_turned_by_its_label(hover):
     _, mask = hover
     samples = SampleGenerator([mask_frame(mask)], config=SampleConfig(max_rotation=PHI_LIMIT, **STILL)) \
         .generate(8, g(2), n_positive=8, jitter=False)
-    for image, label in zip(samples.images, samples.angle.tolist()):
+    for image, label in zip(samples.images, samples.angle.tolist(), strict=True):
         ys, xs = np.nonzero(image[0].numpy() > 0.5)
         cov = np.cov(np.stack([xs, -ys]))                # y up, so counter-clockwise is positive
         eigenvalues, vectors = np.linalg.eigh(cov)

@@ -103,7 +103,7 @@ def test_resuming_from_a_checkpoint_continues_the_run_where_it_was(hover):
     # same batches, same optimizer state: the same run as without the interruption
     np.testing.assert_allclose(resumed.loss_curve, whole.loss_curve, rtol=1e-4)
     a, b = model_from_bytes(resumed.state_dict), model_from_bytes(whole.state_dict)
-    for p, q in zip(a.parameters(), b.parameters()):
+    for p, q in zip(a.parameters(), b.parameters(), strict=True):
         torch.testing.assert_close(p, q, atol=1e-5, rtol=1e-4)
 
 

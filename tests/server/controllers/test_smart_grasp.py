@@ -176,7 +176,7 @@ def test_the_live_view_shows_the_last_servo_iteration(cell):
 def test_the_bezier_speed_profile_starts_brisk_and_saturates_smoothly():
     assert bezier_speed(0.0) == 0.0 and bezier_speed(1.0) == pytest.approx(1.0) and bezier_speed(3.0) == 1.0
     values = [bezier_speed(u) for u in np.linspace(0, 1, 50)]
-    assert all(b > a for a, b in zip(values, values[1:]))
+    assert all(b > a for a, b in zip(values, values[1:], strict=False))
     assert bezier_speed(0.01) / 0.01 == pytest.approx(1.8, rel=0.05)
     assert (bezier_speed(1.0) - bezier_speed(0.99)) / 0.01 < 0.05
 
