@@ -54,7 +54,8 @@ OBJECT_LIBRARY: dict[str, ObjectSpec] = {
     spec.name: spec
     for spec in [
         ObjectSpec("mug", "objects/mug.urdf", 0.6, mass=0.15, description="red mug with a handle"),
-        ObjectSpec("duck", "duck_vhacd.urdf", 0.7, rest_rpy=(math.pi / 2, 0.0, 0.0), description="yellow rubber duck"),
+        ObjectSpec("duck", "duck_vhacd.urdf", 0.7, rest_rpy=(math.pi / 2, 0.0, 0.0),
+                   description="yellow rubber duck"),
         ObjectSpec("lego", "lego/lego.urdf", 1.0, rgba=(0.1, 0.7, 0.75, 1.0),
                    description="teal 2x2 lego brick"),
         ObjectSpec("jenga", "jenga/jenga.urdf", 0.45, description="wooden jenga block, 6.8 x 2.3 x 1.4 cm"),

@@ -643,7 +643,8 @@ class SimPanda(Robot):
                                            self.config.settle_timeout, {"kind": "joint"}),
                          stop_generation)
 
-    def plan_cartesian(self, pose: Pose, start_q: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def plan_cartesian(self, pose: Pose, start_q: Sequence[float] | None = None) -> tuple[np.ndarray,
+                                                                                          np.ndarray]:
         """IK waypoints (N x 7) along the straight line from the current pose to ``pose``, and
         the interpolation parameter of each. Refuses if any point is unreachable."""
         assert self._kin is not None
@@ -792,7 +793,8 @@ class SimPanda(Robot):
         w, h = width or spec.width, height or spec.height
 
         def snapshot():
-            joints = [s[0] for s in p.getJointStates(self.robot_body, range(11), physicsClientId=self._client)]
+            joints = [s[0]
+                      for s in p.getJointStates(self.robot_body, range(11), physicsClientId=self._client)]
             poses = {b.key: p.getBasePositionAndOrientation(b.key, physicsClientId=self._client)
                      for b in self.scene.visual_bodies()}
             return (self.scene.version, self.scene.visual_bodies(), joints, poses,
@@ -850,7 +852,9 @@ class SimPanda(Robot):
     def _check_joint_limits(self, q: np.ndarray) -> None:
         if not within_joint_limits(q):
             bad = [f"joint {i + 1} = {v:.3f} rad is outside [{lo:.4f}, {hi:.4f}]"
-                   for i, (v, lo, hi) in enumerate(zip(q, JOINT_LOWER, JOINT_UPPER, strict=False)) if not lo <= v <= hi]
+                   for i, (v, lo,
+                           hi) in enumerate(zip(q, JOINT_LOWER, JOINT_UPPER,
+                                                strict=False)) if not lo <= v <= hi]
             raise MotionRefused("; ".join(bad))
 
     def _check_workspace(self, position, what: str) -> None:

@@ -188,7 +188,8 @@ ROUND_APPEARANCE = 0.8
 with an oriented print on it is not round."""
 
 
-def object_silhouette(frame: np.ndarray, radius: int = 110, colour_distance: float = 45.0) -> np.ndarray | None:
+def object_silhouette(frame: np.ndarray, radius: int = 110,
+                      colour_distance: float = 45.0) -> np.ndarray | None:
     """A mask of the object at the centre of a hover frame: the connected region nearest the
     centre whose colour differs from the table's (the median colour of a ring around the disc
     of ``radius`` px); ``None`` if there is none, or it touches the disc's edge (the object is
@@ -201,7 +202,8 @@ def object_silhouette(frame: np.ndarray, radius: int = 110, colour_distance: flo
     ys, xs = np.mgrid[:height, :width]
     distance = np.hypot(xs - cx, ys - cy)
     table = np.median(frame[(distance > radius) & (distance < outer)].astype(np.float32), axis=0)
-    differs = (np.linalg.norm(frame.astype(np.float32) - table, axis=2) > colour_distance) & (distance < radius)
+    differs = (np.linalg.norm(frame.astype(np.float32) - table,
+                              axis=2) > colour_distance) & (distance < radius)
     mask = cv2.morphologyEx(differs.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))
     count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask)
@@ -211,7 +213,8 @@ def object_silhouette(frame: np.ndarray, radius: int = 110, colour_distance: flo
     region = labels == nearest
     if stats[nearest, cv2.CC_STAT_AREA] < 50 or (region & (distance > radius - 3)).any():
         return None
-    return cv2.morphologyEx(region.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((9, 9), np.uint8))  # fill holes' rims
+    return cv2.morphologyEx(region.astype(np.uint8), cv2.MORPH_CLOSE,
+                            np.ones((9, 9), np.uint8))  # fill holes' rims
 
 
 def silhouette_overlap(mask: np.ndarray, angle_deg: float) -> float:
@@ -376,7 +379,8 @@ class SampleGenerator:
                 continue
             # mostly in proportion to Q, a tenth spread evenly (a flat map of zeros is still usable)
             q = q.clamp(0, 1) * eligible
-            weight = 0.1 * eligible / eligible.sum() + (0.9 * q / q.sum() if q.sum() > 0 else 0.9 * eligible / eligible.sum())
+            weight = 0.1 * eligible / eligible.sum() + (0.9 * q / q.sum() if q.sum() > 0
+                                                        else 0.9 * eligible / eligible.sum())
             maps.append(weight.flatten())
         self.hard_negative_maps = maps
 
@@ -406,7 +410,8 @@ class SampleGenerator:
             fixed[pick, axis] = shift[pick, axis].abs() * away[pick, axis]
             moved[inside] = result[inside] + fixed[inside]
         half = (CROP - 1) / 2
-        return torch.minimum(torch.maximum(moved, torch.full_like(moved, half)), self.sizes[source] - 1 - half)
+        return torch.minimum(torch.maximum(moved, torch.full_like(moved, half)),
+                             self.sizes[source] - 1 - half)
 
     # -- drawing sample parameters --------------------------------------------------------
 
@@ -439,7 +444,8 @@ class SampleGenerator:
         n_other = int(round(n_negative * c.other_demo_fraction)) if self.other_count else 0
         n_self = n_negative - n_other
         n_hard = int(round(n_self * c.hard_negative_fraction)) if self.hard_negative_maps else 0
-        kind = torch.cat([torch.full((n_positive,), KIND_POSITIVE), torch.full((n_self - n_hard,), KIND_NEGATIVE),
+        kind = torch.cat([torch.full((n_positive,), KIND_POSITIVE),
+                          torch.full((n_self - n_hard,), KIND_NEGATIVE),
                           torch.full((n_hard,), KIND_HARD_NEGATIVE),
                           torch.full((n_other,), KIND_OTHER_DEMO)]).long()
         source = torch.cat([

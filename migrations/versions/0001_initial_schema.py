@@ -56,7 +56,8 @@ def upgrade() -> None:
     sa.Column('updated_at', sa.DateTime(timezone=True), nullable=False),
     sa.CheckConstraint("action IN ('move', 'pick', 'place')", name=op.f('ck_steps_action')),
     sa.CheckConstraint('position >= 0', name=op.f('ck_steps_position_non_negative')),
-    sa.ForeignKeyConstraint(['demonstration_id'], ['demonstrations.id'], name=op.f('fk_steps_demonstration_id_demonstrations'), ondelete='CASCADE'),
+    sa.ForeignKeyConstraint(['demonstration_id'], ['demonstrations.id'],
+                            name=op.f('fk_steps_demonstration_id_demonstrations'), ondelete='CASCADE'),
     sa.ForeignKeyConstraint(['frame_id'], ['frames.id'], name=op.f('fk_steps_frame_id_frames')),
     sa.PrimaryKeyConstraint('id', name=op.f('pk_steps')),
     sa.UniqueConstraint('demonstration_id', 'position', name='uq_steps_demonstration_position')
@@ -74,7 +75,8 @@ def upgrade() -> None:
     sa.Column('joint_positions', sa.JSON(), nullable=False),
     sa.Column('created_at', sa.DateTime(timezone=True), nullable=False),
     sa.ForeignKeyConstraint(['frame_id'], ['frames.id'], name=op.f('fk_examples_frame_id_frames')),
-    sa.ForeignKeyConstraint(['step_id'], ['steps.id'], name=op.f('fk_examples_step_id_steps'), ondelete='CASCADE'),
+    sa.ForeignKeyConstraint(['step_id'], ['steps.id'], name=op.f('fk_examples_step_id_steps'),
+                            ondelete='CASCADE'),
     sa.PrimaryKeyConstraint('id', name=op.f('pk_examples'))
     )
     with op.batch_alter_table('examples', schema=None) as batch_op:

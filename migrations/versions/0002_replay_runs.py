@@ -32,12 +32,14 @@ def upgrade() -> None:
     sa.Column('error', sa.Text(), nullable=True),
     sa.Column('created_at', sa.DateTime(timezone=True), nullable=False),
     sa.Column('finished_at', sa.DateTime(timezone=True), nullable=True),
-    sa.ForeignKeyConstraint(['demonstration_id'], ['demonstrations.id'], name=op.f('fk_replay_runs_demonstration_id_demonstrations'), ondelete='SET NULL'),
+    sa.ForeignKeyConstraint(['demonstration_id'], ['demonstrations.id'],
+                            name=op.f('fk_replay_runs_demonstration_id_demonstrations'), ondelete='SET NULL'),
     sa.PrimaryKeyConstraint('id', name=op.f('pk_replay_runs'))
     )
     with op.batch_alter_table('replay_runs', schema=None) as batch_op:
         batch_op.create_index(batch_op.f('ix_replay_runs_created_at'), ['created_at'], unique=False)
-        batch_op.create_index(batch_op.f('ix_replay_runs_demonstration_id'), ['demonstration_id'], unique=False)
+        batch_op.create_index(batch_op.f('ix_replay_runs_demonstration_id'), ['demonstration_id'],
+                              unique=False)
 
     # ### end Alembic commands ###
 

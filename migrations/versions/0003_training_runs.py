@@ -38,8 +38,10 @@ def upgrade() -> None:
     sa.Column('created_at', sa.DateTime(timezone=True), nullable=False),
     sa.Column('started_at', sa.DateTime(timezone=True), nullable=True),
     sa.Column('finished_at', sa.DateTime(timezone=True), nullable=True),
-    sa.CheckConstraint("status IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')", name=op.f('ck_training_runs_status')),
-    sa.ForeignKeyConstraint(['step_id'], ['steps.id'], name=op.f('fk_training_runs_step_id_steps'), ondelete='CASCADE'),
+    sa.CheckConstraint("status IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')",
+                       name=op.f('ck_training_runs_status')),
+    sa.ForeignKeyConstraint(['step_id'], ['steps.id'], name=op.f('fk_training_runs_step_id_steps'),
+                            ondelete='CASCADE'),
     sa.PrimaryKeyConstraint('id', name=op.f('pk_training_runs'))
     )
     with op.batch_alter_table('training_runs', schema=None) as batch_op:

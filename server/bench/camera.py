@@ -116,7 +116,8 @@ def run(argv: list[str]) -> int:
     results: dict = {"machine": machine_description(), "command": "cobot bench camera " + " ".join(argv),
                      "camera_fps_setting": Settings().camera_fps}  # the server inherits this environment
     with tempfile.TemporaryDirectory(prefix="cobot-bench-camera-") as data_dir:
-        server = start_server(data_dir, {"COBOT_DATABASE_URL": "", "COBOT_AUTO_TRAIN": "0"}, "cobot bench camera")
+        server = start_server(data_dir, {"COBOT_DATABASE_URL": "", "COBOT_AUTO_TRAIN": "0"},
+                              "cobot bench camera")
         try:
             with httpx.Client(base_url=server.url, timeout=60) as client:
                 demo = client.post("/api/demonstrations", json={"name": "bench camera"}).json()

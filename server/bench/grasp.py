@@ -139,7 +139,8 @@ class Workcell:
         status = runs.execute_run(self.database.url, run_id, worker_id="bench")
         with self.database.session() as session:
             run = runs.get_run(session, run_id)
-            return {"status": status, "wall_s": time.perf_counter() - started, "metrics": dict(run.metrics or {}),
+            return {"status": status, "wall_s": time.perf_counter() - started,
+                    "metrics": dict(run.metrics or {}),
                     "iterations": run.iteration}
 
     def replay(self, demonstration_id: int, controllers: dict[int, str] | None = None) -> list[dict]:
@@ -231,7 +232,8 @@ def run_trial(cell: Workcell, name: str, demonstration_id: int, pick_id: int, pl
             "held": pick.get("holding_object") if pick else None,
             "refused_places": details.get("refused_places", []), "clearance": details.get("clearance"),
             "search_and_grasp_s": details.get("search_and_grasp_s"), "servo_iterations": servo.get("iterations"),
-            "servo_status": servo.get("status"), "error": next((r["error"] for r in results if r["error"]), None)}
+            "servo_status": servo.get("status"), "error": next((r["error"] for r in results if r["error"]),
+                                                               None)}
 
 
 VARIANTS = ("smart", "cartesian", "clutter")
@@ -241,7 +243,8 @@ def summarise(trials: list[dict]) -> dict:
     ok = [t for t in trials if t["success"]]
     times = [t["search_and_grasp_s"] for t in trials if t["search_and_grasp_s"] is not None]
     iterations = [t["servo_iterations"] for t in trials if t["servo_iterations"] is not None]
-    return {"trials": len(trials), "succeeded": len(ok), "success_rate": len(ok) / len(trials) if trials else 0.0,
+    return {"trials": len(trials), "succeeded": len(ok), "success_rate": len(ok) / len(trials) if trials
+            else 0.0,
             "mean_search_and_grasp_s": statistics.mean(times) if times else None,
             "mean_servo_iterations": statistics.mean(iterations) if iterations else None}
 
@@ -305,7 +308,8 @@ def run(argv: list[str]) -> int:
             bar.close()
         finally:
             cell.close()
-    results["average"] = {variant: statistics.mean(results["objects"][o][variant]["success_rate"] for o in objects)
+    results["average"] = {variant: statistics.mean(results["objects"][o][variant]["success_rate"]
+                                                   for o in objects)
                           for variant in variants}
     table = markdown_table(results, objects, variants)
     print(f"machine: {results['machine']}")

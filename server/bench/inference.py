@@ -80,7 +80,8 @@ def run(argv: list[str]) -> int:
     torch.set_num_threads(args.threads)
     try:
         frame = np.random.default_rng(0).integers(0, 256, (480, 640, 3), dtype=np.uint8)
-        results: dict = {"machine": machine_description(), "command": "cobot bench inference " + " ".join(argv),
+        results: dict = {"machine": machine_description(), "command": "cobot bench inference "
+                         + " ".join(argv),
                          "threads": args.threads, "load_average_before": load_average()}
         results["channels_last"] = bench_layout(True, args.frames, args.warmup, frame)
         results["contiguous"] = bench_layout(False, args.frames, args.warmup, frame)

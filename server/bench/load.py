@@ -151,7 +151,8 @@ def run(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory(prefix="cobot-bench-load-") as data_dir:
         server = start_server(data_dir, {}, "cobot bench load")
         try:
-            results = asyncio.run(measure(server.url, server.process.pid, args.viewers, args.rate, args.seconds))
+            results = asyncio.run(measure(server.url, server.process.pid, args.viewers, args.rate,
+                                          args.seconds))
         finally:
             server.stop()
     results = {"machine": machine_description(), "command": "cobot bench load " + " ".join(argv),

@@ -120,7 +120,8 @@ def run(argv: list[str]) -> int:
     results["record_to_thumbnail"] = {"n": len(times), "median_ms": float(np.median(ms)),
                                       "p90_ms": float(np.percentile(ms, 90)), "max_ms": float(ms.max()),
                                       "all_ms": [round(float(m), 1) for m in ms]}
-    results["displayed_fps"] = {"n": len(fps), "median": statistics.median(fps), "min": min(fps), "max": max(fps)}
+    results["displayed_fps"] = {"n": len(fps), "median": statistics.median(fps), "min": min(fps),
+                                "max": max(fps)}
     r, f = results["record_to_thumbnail"], results["displayed_fps"]
     print(f"machine: {results['machine']}; camera set to {results['camera_fps_setting']} fps")
     print(f"record key to thumbnail on screen: median {r['median_ms']:.0f} ms, p90 {r['p90_ms']:.0f} ms, "

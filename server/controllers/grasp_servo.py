@@ -195,7 +195,8 @@ class GraspServo:
             x, y, candidates = found
             reading, q_map, angle_map = read_frame(self.model, rgb, (x, y))
             if oriented:
-                self.plan = plan_turn(candidates, observation.wrist, turned, c.wrist_margin, self.mirror_penalty)
+                self.plan = plan_turn(candidates, observation.wrist, turned, c.wrist_margin,
+                                      self.mirror_penalty)
         elif oriented and reading.q >= threshold and (self.plan is None or (
                 not self.planned_near_centre and self.error_px <= c.choose_within_px)):
             self.planned_near_centre = self.error_px <= c.choose_within_px
@@ -210,12 +211,15 @@ class GraspServo:
         ex, ey = reading.x - (width - 1) / 2, reading.y - (height - 1) / 2
         self.error_px, self.phi = math.hypot(ex, ey), -turn
         converged = fine and self.error_px <= c.position_tolerance_px and abs(turn) <= c.angle_tolerance_rad
-        speed = 0.0 if converged else c.max_linear_speed * bezier_speed(self.error_px / c.saturation_px, c.bezier)
+        speed = 0.0 if converged else c.max_linear_speed * bezier_speed(self.error_px / c.saturation_px,
+                                                                        c.bezier)
         omega = 0.0 if converged else math.copysign(
             c.max_angular_speed * bezier_speed(abs(turn) / PHI_LIMIT, c.bezier), turn)
         # image right = EE +y, image down = EE -x
-        vx, vy = (-ey / self.error_px * speed, ex / self.error_px * speed) if self.error_px > 1e-9 else (0.0, 0.0)
-        self.view = ServoView(q_map, angle_map, reading, self.mirrored, turn, self.iterations, (vx, vy, omega))
+        vx, vy = (-ey / self.error_px * speed, ex / self.error_px * speed) if self.error_px > 1e-9 else (0.0,
+                                                                                                         0.0)
+        self.view = ServoView(q_map, angle_map, reading, self.mirrored, turn, self.iterations,
+                              (vx, vy, omega))
         self.faint = self.faint + 1 if faint else 0
         if faint and (reading.q < threshold / 2 or self.faint > c.faint_iterations or converged):
             return Lost(f"the object is not in view (best Q {reading.q:.2f} < {threshold:.2f})",

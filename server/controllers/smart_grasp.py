@@ -113,7 +113,8 @@ class SmartGraspController(Controller):
     description = ("closed-loop grasp with the step's GraspNet: servos over the object seen in the "
                    "wrist camera, then repeats the demonstrated approach and grasps; falls back to "
                    "Cartesian for a pick step without a trained model")
-    needs = Needs(actions=CONTROLLER_ACTIONS["smart_grasp"], wrist_camera=True, depth=True, model="graspnet", model_optional=True,
+    needs = Needs(actions=CONTROLLER_ACTIONS["smart_grasp"], wrist_camera=True, depth=True, model="graspnet",
+                  model_optional=True,
                   tool="parallel_gripper")
 
     def __init__(self, models: ModelSource, config: ServoConfig | None = None,
@@ -137,7 +138,8 @@ class SmartGraspController(Controller):
                    else "the pick step has no hover step before it")
             result = self.fallback.execute(context)
             return StepResult(result.outcome, result.controller, result.duration, result.holding_object,
-                              result.error, {**result.details, "fallback_from": self.name, "fallback_reason": why})
+                              result.error, {**result.details, "fallback_from": self.name,
+                                             "fallback_reason": why})
         try:
             return self._grasp(context, model, hover.pose)
         except MotionRefused as exc:
@@ -155,7 +157,8 @@ class SmartGraspController(Controller):
             moved = robot.move_to_pose(hover, context.speed)  # e.g. a pick step replayed on its own
             if not moved.completed:
                 return finish_step(context, self.name, moved)
-        details: dict = {"model": {"run_id": model.run_id, "iteration": model.iteration, "symmetry": model.symmetry,
+        details: dict = {"model": {"run_id": model.run_id, "iteration": model.iteration,
+                                   "symmetry": model.symmetry,
                                    "threshold": round(model_threshold(self.config, model.background_q), 3)}}
         avoid: list[np.ndarray] = []  # places converged on and refused, base frame
         for _ in range(self.config.max_targets):
@@ -219,7 +222,8 @@ class SmartGraspController(Controller):
         inverse = quaternion_conjugate(pose.orientation)
         pixels = []
         for place in avoid:
-            x, y, depth = project(rotate_vector(inverse, place - np.asarray(pose.position)), camera, width, height)
+            x, y, depth = project(rotate_vector(inverse, place - np.asarray(pose.position)), camera, width,
+                                  height)
             if depth > 0:
                 pixels.append((x, y))
         return pixels
@@ -232,7 +236,8 @@ class SmartGraspController(Controller):
         the final errors. The loop: observe, update, publish, command, wait one period."""
         c, robot = self.config, context.robot
         start = robot.get_state().time
-        law = GraspServo(model.model, c, origin=robot.get_state().ee_pose.orientation, symmetry=model.symmetry,
+        law = GraspServo(model.model, c, origin=robot.get_state().ee_pose.orientation,
+                         symmetry=model.symmetry,
                          min_quality=model_threshold(c, model.background_q))
         rate = LoopRate()
         while True:

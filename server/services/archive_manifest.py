@@ -87,7 +87,8 @@ def _within_joint_limits(value: list[float]) -> list[float]:
 
 Sha256 = Annotated[str, StringConstraints(pattern=SHA256_PATTERN)]
 Position = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3), AfterValidator(_inside_workspace)]
-Orientation = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4), AfterValidator(_unit_quaternion)]
+Orientation = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4),
+                        AfterValidator(_unit_quaternion)]
 Joints = Annotated[list[FiniteFloat], Field(min_length=7, max_length=7), AfterValidator(_within_joint_limits)]
 Timestamp = Annotated[datetime, AfterValidator(as_utc)]
 

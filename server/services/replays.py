@@ -123,7 +123,8 @@ class ReplayService:
                 raise NotFound(f"replay {run_id} does not exist")
             return row
 
-    def list(self, demonstration_id: int | None = None, offset: int = 0, limit: int = 50) -> tuple[list[ReplayRun], int]:
+    def list(self, demonstration_id: int | None = None, offset: int = 0,
+             limit: int = 50) -> tuple[list[ReplayRun], int]:
         with self.database.read_session() as session:
             query = select(ReplayRun)
             count = select(func.count(ReplayRun.id))

@@ -136,7 +136,8 @@ def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale
         return "database unavailable"
     job = json.dumps({"database_url": database_url, "run_id": run_id, "worker_id": worker_id,
                       "stale_after_s": stale_after_s, "nice": nice, "parent_pid": os.getpid()})
-    child = subprocess.Popen([sys.executable, "-m", "server.services.training_process"], stdin=subprocess.PIPE)
+    child = subprocess.Popen([sys.executable, "-m", "server.services.training_process"],
+                             stdin=subprocess.PIPE)
     try:
         child.stdin.write(job.encode())
         child.stdin.close()

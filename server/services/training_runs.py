@@ -77,7 +77,8 @@ def database_now(session: Session) -> datetime:
 Config = BaseModel | Mapping[str, Any] | None
 
 
-def create_run(session: Session, step_id: int, config: Config = None, kind: str = DEFAULT_KIND) -> TrainingRun:
+def create_run(session: Session, step_id: int, config: Config = None,
+               kind: str = DEFAULT_KIND) -> TrainingRun:
     """Queue a training run of ``kind`` for a step (committed when this returns). Raises
     :class:`NotFound`, :class:`InvalidRequest` (the step cannot be trained so, an unknown kind),
     :class:`Conflict` if the step has an active run of that kind, and ``pydantic.ValidationError``
@@ -122,7 +123,8 @@ def _insert_run(session: Session, step_id: int, config: Config, kind: RunKind,
             session.execute(update(TrainingRun).where(
                 TrainingRun.id.in_(active), TrainingRun.status.in_(ACTIVE_RUN_STATUSES))
                 .values(status="cancelled", finished_at=now))
-        run = TrainingRun(step_id=step_id, kind=kind.name, status="queued", config=config.model_dump(mode="json"),
+        run = TrainingRun(step_id=step_id, kind=kind.name, status="queued",
+                          config=config.model_dump(mode="json"),
                           iteration=0, total_iterations=config.iterations, loss_curve=[], created_at=now)
         session.add(run)
         session.flush()
@@ -388,7 +390,8 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
 
             def on_checkpoint(checkpoint: Checkpoint) -> None:
                 try:
-                    reporter.write(checkpoint=checkpoint.state_dict, optimizer_state=checkpoint.optimizer_state,
+                    reporter.write(checkpoint=checkpoint.state_dict,
+                                   optimizer_state=checkpoint.optimizer_state,
                                    checkpoint_iteration=checkpoint.iteration, **reporter.progress())
                 except Exception as exc:
                     if not database_unavailable(exc):

@@ -43,7 +43,8 @@ LYING = (0.0, math.pi / 2, 0.0)  # a cylinder's axis along x
 
 
 def objects() -> dict[str, tuple[float, list[str]]]:
-    blue, white, grey, black = (0.15, 0.35, 0.8, 1), (0.92, 0.92, 0.9, 1), (0.55, 0.55, 0.58, 1), (0.1, 0.1, 0.1, 1)
+    blue, white, grey, black = (0.15, 0.35, 0.8, 1), (0.92, 0.92, 0.9, 1), (0.55, 0.55, 0.58, 1), (0.1, 0.1,
+                                                                                                   0.1, 1)
     ring = []
     for i in range(14):  # the tape roll: a ring of segments, outer radius 3 cm, wall 1.1 cm
         a = 2 * math.pi * i / 14
@@ -71,8 +72,10 @@ def objects() -> dict[str, tuple[float, list[str]]]:
             _part(("cylinder", 0.009, 0.1), (-0.015, 0, 0.009), LYING, white, "barrel"),
             _part(("cylinder", 0.0095, 0.035), (0.0525, 0, 0.009), LYING, (0.1, 0.6, 0.2, 1), "cap")]),
         "wire_clipper": (0.12, [
-            _part(("box", 0.1, 0.012, 0.012), (-0.03, 0.015, 0.006), (0, 0, 0.12), (0.95, 0.75, 0.1, 1), "grip1"),
-            _part(("box", 0.1, 0.012, 0.012), (-0.03, -0.015, 0.006), (0, 0, -0.12), (0.95, 0.75, 0.1, 1), "grip2"),
+            _part(("box", 0.1, 0.012, 0.012), (-0.03, 0.015, 0.006), (0, 0, 0.12), (0.95, 0.75, 0.1, 1),
+                  "grip1"),
+            _part(("box", 0.1, 0.012, 0.012), (-0.03, -0.015, 0.006), (0, 0, -0.12), (0.95, 0.75, 0.1, 1),
+                  "grip2"),
             _part(("box", 0.045, 0.022, 0.012), (0.04, 0, 0.006), rgba=grey, name="jaws")]),
         "can": (0.2, [
             _part(("cylinder", 0.029, 0.1), (0, 0, 0.05), rgba=(0.75, 0.75, 0.78, 1), name="can"),

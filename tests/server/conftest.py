@@ -227,7 +227,8 @@ def _frame_shas(good: bytes) -> list[str]:
     import json
     import zipfile
 
-    return [f["sha256"] for f in json.loads(zipfile.ZipFile(io.BytesIO(good)).read("manifest.json"))["frames"]]
+    return [f["sha256"]
+            for f in json.loads(zipfile.ZipFile(io.BytesIO(good)).read("manifest.json"))["frames"]]
 
 
 def _swap_first_frame(good: bytes, png: bytes) -> bytes:
@@ -321,12 +322,14 @@ BAD_ARCHIVES = {
     "absolute-path": (lambda good: _rezip(good, add=[("/etc/passwd", b"x")]), "absolute path"),
     "backslash": (lambda good: _rezip(good, add=[("frames\\..\\evil.png", b"x")]), "backslash"),
     "symlink": (lambda good: _rezip(good, add=[_symlink_entry()]), "symbolic link"),
-    "unexpected-entry": (lambda good: _rezip(good, add=[("notes.txt", b"hello")]), "unexpected entry 'notes.txt'"),
+    "unexpected-entry": (lambda good: _rezip(good, add=[("notes.txt", b"hello")]),
+                         "unexpected entry 'notes.txt'"),
     "duplicate-entry": (lambda good: _rezip(good, add=[("manifest.json", b"{}")]), "appears more than once"),
     "too-many-entries": (lambda good: _rezip(good, add=[(f"x{i}", b"") for i in range(2100)]), "entries"),
     "zip-bomb": (lambda good: _rezip(good, add=[("frames/" + "0" * 64 + ".png", bytes(20 * 1024 * 1024))]),
                  "zip bomb"),
-    "declared-4gb": (lambda good: _patch_declared_size(good, f"frames/{_frame_shas(good)[0]}.png", 0xFFFFFFF0),
+    "declared-4gb": (lambda good: _patch_declared_size(good, f"frames/{_frame_shas(good)[0]}.png",
+                                                       0xFFFFFFF0),
                      "declares 4294967280 bytes"),
     "lying-header": (_lying_manifest, "'manifest.json' is corrupt"),
     "no-manifest": (lambda good: _rezip(good, drop={"manifest.json"}), "no manifest.json"),
@@ -347,7 +350,8 @@ BAD_ARCHIVES = {
     "infinity": (_set_step(0, "gripper_width", float("inf")), "steps.0.gripper_width"),
     "non-unit-quaternion": (_set_step(0, "ee_orientation", [0.0, 0.0, 0.0, 1.01]),
                             "steps.0.ee_orientation: Value error, quaternion (x, y, z, w) must have unit length"),
-    "unknown-action": (_set_step(0, "action", "jump"), "steps.0.action: Input should be 'move', 'pick' or 'place'"),
+    "unknown-action": (_set_step(0, "action", "jump"),
+                       "steps.0.action: Input should be 'move', 'pick' or 'place'"),
     "pick-first": (_edit(_pick_first), "steps.0 is a pick, but a pick needs a step before it"),
     "six-joints": (_set_step(0, "joint_positions", [0.0, -0.785, 0.0, -2.356, 0.0, 1.571]),
                    "steps.0.joint_positions: List should have at least 7 items"),

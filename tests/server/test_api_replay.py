@@ -155,7 +155,8 @@ def test_a_pick_that_misses_asks_for_another_example_until_one_is_recorded(clien
     with app.state.database.session() as session:
         steps = session.get(Demonstration, demonstration_id).steps
         hover_id, pick_id = steps[0].id, steps[1].id
-    run = wait_finished(client, client.post(f"/api/demonstrations/{demonstration_id}/replay", json={}).json()["id"])
+    run = wait_finished(client,
+                        client.post(f"/api/demonstrations/{demonstration_id}/replay", json={}).json()["id"])
     pick = run["results"][1]
     assert run["status"] == "failed" and pick["outcome"] == "missed" and pick["wants_example"] is True
     assert pick["controller"] == "cartesian" and pick["details"]["fallback_from"] == "smart_grasp"
@@ -197,7 +198,9 @@ def test_controller_overrides_by_step_position(client, ready_robot, demonstratio
     assert clash.status_code == 422 and "two controllers" in clash.json()["detail"]
     beyond = client.post(url, json={"controllers_by_position": {"9": "joint"}})
     assert beyond.status_code == 422 and "positions 0..3" in beyond.json()["detail"]
-    run = client.post(url, json={"controllers_by_position": {"1": "cartesian", "3": "joint"}, "first": 0, "last": 3})
+    run = client.post(url,
+                      json={"controllers_by_position": {"1": "cartesian", "3": "joint"}, "first": 0,
+                            "last": 3})
     assert run.status_code == 202, run.text
     done = wait_finished(client, run.json()["id"])
     assert [r["controller"] for r in done["results"]] == ["joint", "cartesian", "joint", "joint"]

@@ -131,7 +131,8 @@ def test_jog_out_of_range_is_422_naming_the_field_and_robot_stays(client, body, 
     ("/api/robot/jog", '{"dyaw": Infinity}', "dyaw"),
     ("/api/robot/move/pose", '{"position": [0.4, NaN, 0.3]}', "position.1"),
     ("/api/robot/move/joints", '{"positions": [0, -0.785, 0, NaN, 0, 1.571, 0.785]}', "positions.3"),
-    ("/api/robot/move/joints", '{"positions": [0, -0.785, 0, -2.356, 0, 1.571, 0.785], "speed": -Infinity}', "speed"),
+    ("/api/robot/move/joints", '{"positions": [0, -0.785, 0, -2.356, 0, 1.571, 0.785], "speed": -Infinity}',
+     "speed"),
 ])
 def test_nan_or_infinity_is_422_naming_the_field(client, path, raw, field):
     response = client.post(path, content=raw, headers=JSON)

@@ -90,7 +90,8 @@ def test_add_with_a_taken_name_is_409(client):
 
 @pytest.mark.parametrize("position", [[0.4], [0.4, 0.1, 0.2, 0.3], [5.0, 0.0], [0.4, 0.0, -1.0]])
 def test_add_at_a_bad_position_is_422_and_adds_nothing(client, position):
-    response = client.post("/api/scene/objects", json={"kind": SOME_KIND, "name": "bad", "position": position})
+    response = client.post("/api/scene/objects",
+                           json={"kind": SOME_KIND, "name": "bad", "position": position})
     assert response.status_code == 422
     assert "bad" not in names(client)
 

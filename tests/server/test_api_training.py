@@ -25,7 +25,8 @@ def _wait_for(client, run_id, done, timeout=120.0):
 
 def test_training_a_pick_step_runs_on_the_embedded_worker(client, demo, tiny_training):
     demo_id, _, pick = demo
-    response = client.post(f"/api/demonstrations/{demo_id}/steps/{pick}/train", json={"config": tiny_training})
+    response = client.post(f"/api/demonstrations/{demo_id}/steps/{pick}/train",
+                           json={"config": tiny_training})
     assert response.status_code == 202, response.text
     run = response.json()
     assert run["status"] == "queued" and run["total_iterations"] == 20 and run["step_id"] == pick

@@ -42,7 +42,8 @@ class SuctionSkill(ModelSkill):
 
 
 def _step(action: str = "pick", step_id: int | None = 7) -> StepTarget:
-    return StepTarget(index=1, action=action, ee_position=(0.4, 0.0, 0.1), ee_orientation=(1.0, 0.0, 0.0, 0.0),
+    return StepTarget(index=1, action=action, ee_position=(0.4, 0.0, 0.1),
+                      ee_orientation=(1.0, 0.0, 0.0, 0.0),
                       joint_positions=(0.0,) * 7, step_id=step_id)
 
 
@@ -98,9 +99,11 @@ def test_a_step_without_the_model_its_controller_needs_is_refused_at_run_start(
 def test_a_controller_needing_another_tool_or_action_is_refused_naming_it(app, client, pick_demonstration):
     app.state.controllers.register(SuctionSkill())
     demo, pick = _pick_demo(client, app, pick_demonstration)
-    tool = client.post(f"/api/demonstrations/{demo}/replay", json={"controllers": {str(pick): "suction_skill"}})
+    tool = client.post(f"/api/demonstrations/{demo}/replay",
+                       json={"controllers": {str(pick): "suction_skill"}})
     assert tool.status_code == 409 and "the suction on the flange" in tool.json()["detail"]
     move = client.get(f"/api/demonstrations/{demo}").json()["steps"][0]["id"]
-    wrong = client.post(f"/api/demonstrations/{demo}/replay", json={"controllers": {str(move): "smart_grasp"}})
+    wrong = client.post(f"/api/demonstrations/{demo}/replay",
+                        json={"controllers": {str(move): "smart_grasp"}})
     assert wrong.status_code == 409, wrong.text
     assert "step 1 (move) with the smart_grasp controller needs a pick step" in wrong.json()["detail"]

@@ -60,7 +60,8 @@ def test_a_joint_move_whose_path_leaves_the_box_is_refused_though_its_target_is_
     turned = lambda angle: np.concatenate([[angle], READY_POSE[1:]])  # noqa: E731
     home.move_to_joints(turned(1.0))
     safe = SafeRobot(home, SafetyLimits(workspace=Workspace((0.1, -0.3, 0.1), (0.25, 0.3, 0.6))))
-    with pytest.raises(MotionRefused, match=r"leaves the workspace at [1-4]\d% of the way: x = 0\.2[5-9]\d m is outside"):
+    with pytest.raises(MotionRefused,
+                       match=r"leaves the workspace at [1-4]\d% of the way: x = 0\.2[5-9]\d m is outside"):
         safe.move_to_joints(turned(-1.0))
     assert home.get_state().joint_positions[0] == pytest.approx(1.0, abs=1e-3)
     safe.move_to_joints(turned(0.75))  # stays in the box: goes
@@ -144,7 +145,8 @@ def test_a_replayed_step_outside_the_box_is_refused(app_factory, robot, ready_ro
     _, client = app_factory(database_url=url, workspace_upper=(0.85, 0.2, 0.85))
     for controller in ("joint", "cartesian"):
         before = np.array(robot.get_state().joint_positions)
-        run = client.post(f"/api/demonstrations/{demo}/replay", json={"controllers": {str(step.json()["id"]): controller}}).json()
+        run = client.post(f"/api/demonstrations/{demo}/replay",
+                          json={"controllers": {str(step.json()["id"]): controller}}).json()
         while run["status"] in ("running", "paused"):
             time.sleep(0.05)
             run = client.get(f"/api/replays/{run['id']}").json()

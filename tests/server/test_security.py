@@ -86,7 +86,8 @@ def test_health_the_page_and_the_docs_stay_open(secured):
 def test_the_events_websocket_is_closed_with_4401_without_the_token(secured):
     """The reason says, as a 401 does, whether the token was missing or wrong (the page shows it
     in its token dialog, whichever request was refused first)."""
-    for url, says in (("/api/events", "requires its API token"), ("/api/events?access_token=wrong", "is wrong")):
+    for url, says in (("/api/events", "requires its API token"),
+                      ("/api/events?access_token=wrong", "is wrong")):
         with secured.websocket_connect(url) as ws:
             with pytest.raises(WebSocketDisconnect) as closed:
                 ws.receive_json()

@@ -159,7 +159,8 @@ def test_the_path_of_the_last_replay_is_drawn(viewer_app, viewer):
     demo = client.post("/api/demonstrations", json={"name": "viewer replay"}).json()
     for position in ([0.45, 0.15, 0.35], [0.55, -0.12, 0.3]):
         assert client.post("/api/robot/move/pose", json={"position": position}).status_code == 200
-        assert client.post(f"/api/demonstrations/{demo['id']}/steps", json={"action": "move"}).status_code == 201
+        assert client.post(f"/api/demonstrations/{demo['id']}/steps",
+                           json={"action": "move"}).status_code == 201
     steps = client.get(f"/api/demonstrations/{demo['id']}").json()["steps"]
     first, last = (np.array(steps[i]["ee_position"]) for i in (0, -1))
     assert client.post("/api/robot/home").status_code == 200

@@ -27,7 +27,8 @@ def server(tmp_path_factory):
     from server.process import ServerProcess
 
     process = ServerProcess(tmp_path_factory.mktemp("ui-auth-server") / "data",
-                            {"COBOT_AUTO_TRAIN": "false", "COBOT_REALTIME": "false", "COBOT_API_TOKEN": TOKEN})
+                            {"COBOT_AUTO_TRAIN": "false", "COBOT_REALTIME": "false",
+                             "COBOT_API_TOKEN": TOKEN})
     process.start()
     try:
         if httpx.get(f"{process.url}/api/robot/state").status_code != 401:
@@ -39,7 +40,8 @@ def server(tmp_path_factory):
 
 @pytest.fixture
 def api(server):
-    with httpx.Client(base_url=server.url, timeout=60.0, headers={"Authorization": f"Bearer {TOKEN}"}) as client:
+    with httpx.Client(base_url=server.url, timeout=60.0,
+                      headers={"Authorization": f"Bearer {TOKEN}"}) as client:
         yield client
 
 

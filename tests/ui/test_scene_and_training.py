@@ -40,7 +40,8 @@ def test_randomise_an_object_and_reset_the_scene(page, lab, screenshots):
     lab.reset()
 
 
-def test_heat_map_overlay_and_training_panel_of_a_pick_step(page, lab, pick_and_place, tiny_training, screenshots):
+def test_heat_map_overlay_and_training_panel_of_a_pick_step(page, lab, pick_and_place, tiny_training,
+                                                            screenshots):
     copy = lab.ok(lab.api.post(f"/api/demonstrations/{pick_and_place['id']}/duplicate",
                                json={"name": "heat map"}), 201)
     hover, pick = copy["steps"][:2]

@@ -92,7 +92,8 @@ def _postgres_bin() -> Path | None:
     initdb = shutil.which("initdb")
     candidates = [Path(initdb).resolve().parent] if initdb else []
     candidates += sorted(Path("/usr/lib/postgresql").glob("*/bin"), reverse=True)
-    return next((c for c in candidates if all((c / b).exists() for b in ("initdb", "pg_ctl", "postgres"))), None)
+    return next((c for c in candidates if all((c / b).exists() for b in ("initdb", "pg_ctl", "postgres"))),
+                None)
 
 
 class PostgresServer:
@@ -129,7 +130,8 @@ class PostgresServer:
         return self
 
     def _pg_ctl(self, *args: str) -> None:
-        self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l", str(self.directory / "postgres.log"),
+        self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l",
+                  str(self.directory / "postgres.log"),
                   "-w", "-t", "60", *args)
 
     def start(self, timeout: float = 30.0) -> None:

@@ -37,7 +37,8 @@ def mask_frame(mask: np.ndarray) -> np.ndarray:
 
 def test_a_positive_is_the_centre_crop_rotated_as_opencv_rotates(hover):
     frame, _ = hover
-    samples = SampleGenerator([frame], config=SampleConfig(**STILL)).generate(6, g(), n_positive=6, jitter=False)
+    samples = SampleGenerator([frame], config=SampleConfig(**STILL)).generate(6, g(), n_positive=6,
+                                                                              jitter=False)
     centre = ((frame.shape[1] - 1) / 2, (frame.shape[0] - 1) / 2)
     for image, theta in zip(samples.images, samples.rotation.tolist(), strict=True):
         matrix = cv2.getRotationMatrix2D(centre, math.degrees(theta), 1.0)  # positive = counter-clockwise
@@ -76,14 +77,16 @@ def test_a_rotated_object_looks_turned_by_its_label(hover):
 
 def test_symmetric_gripper_wraps_half_turns():
     theta = torch.tensor([0.1, 3.0, -3.0, 1.2, math.pi / 2 + 0.2])
-    torch.testing.assert_close(angle_label(theta), torch.tensor([0.1, PHI_LIMIT, -PHI_LIMIT, PHI_LIMIT, PHI_LIMIT]))
+    torch.testing.assert_close(angle_label(theta),
+                               torch.tensor([0.1, PHI_LIMIT, -PHI_LIMIT, PHI_LIMIT, PHI_LIMIT]))
     torch.testing.assert_close(angle_label(theta, symmetric_gripper=True),
                                torch.tensor([0.1, 3.0 - math.pi, math.pi - 3.0, PHI_LIMIT, -PHI_LIMIT]))
 
 
 def test_max_rotation_limits_the_positives_rotation(hover):
     frame, _ = hover
-    samples = SampleGenerator([frame], config=SampleConfig(max_rotation=0.3)).generate(200, g(), n_positive=200)
+    samples = SampleGenerator([frame], config=SampleConfig(max_rotation=0.3)).generate(200, g(),
+                                                                                       n_positive=200)
     assert samples.rotation.abs().max() <= 0.3
 
 
@@ -109,7 +112,8 @@ def test_negatives_do_not_contain_the_centre_object(hover):
 def test_far_negatives_show_nothing_of_the_object_in_their_middle(hover):
     _, mask = hover
     config = SampleConfig(negative_min_offset=64)
-    samples = SampleGenerator([mask_frame(mask)], config=config).generate(500, g(3), n_positive=1, jitter=False)
+    samples = SampleGenerator([mask_frame(mask)], config=config).generate(500, g(3), n_positive=1,
+                                                                          jitter=False)
     negatives = samples.images[samples.kind == KIND_NEGATIVE][:, 0]
     yy, xx = torch.meshgrid(torch.arange(CROP), torch.arange(CROP), indexing="ij")
     middle = ((yy - 63.5) ** 2 + (xx - 63.5) ** 2) < 20 ** 2   # 64 px away minus the object's 39 px
@@ -184,7 +188,8 @@ def test_extra_examples_are_positives_too():
 
 def test_the_fast_affine_grid_is_torchs():
     theta = torch.randn(5, 2, 3)
-    torch.testing.assert_close(_affine_grid(theta), F.affine_grid(theta, [5, 3, CROP, CROP], align_corners=False),
+    torch.testing.assert_close(_affine_grid(theta),
+                               F.affine_grid(theta, [5, 3, CROP, CROP], align_corners=False),
                                atol=1e-5, rtol=0)
 
 

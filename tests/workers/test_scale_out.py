@@ -100,5 +100,6 @@ def test_runs_train_in_parallel_and_survive_a_killed_worker_and_a_server_restart
 
         with httpx.Client(base_url=server.url, timeout=60) as api:
             listed = api.get("/api/training-runs").json()
-            assert {r["id"]: r["status"] for r in listed["items"]} == {first: "succeeded", second: "succeeded"}
+            assert {r["id"]: r["status"] for r in listed["items"]} == {first: "succeeded",
+                                                                       second: "succeeded"}
             assert [api.get(f"/api/demonstrations/{d}").json() for d, _ in recorded] == demonstrations

@@ -181,6 +181,7 @@ def test_denormals_are_flushed_while_training_only(hover):
     frame, _ = hover
     tiny = torch.tensor([1e-39])
     seen = []
-    train([frame], TrainingConfig(iterations=2, **SHORT), on_progress=lambda it, loss: seen.append(float(tiny * 1.0)))
+    train([frame], TrainingConfig(iterations=2, **SHORT),
+          on_progress=lambda it, loss: seen.append(float(tiny * 1.0)))
     assert seen == [0.0, 0.0]
     assert float(tiny * 1.0) > 0

@@ -69,7 +69,8 @@ def export_archive(demonstration_id: int, session: ReadSessionDep) -> Response:
     responses={413: {"description": "the upload is larger than the limit"},
                422: {"description": "not a valid archive (the message says what is wrong); nothing was written"}},
 )
-async def import_archive(request: Request, database: DatabaseDep, response: Response) -> ImportedDemonstrationOut:
+async def import_archive(request: Request, database: DatabaseDep,
+                         response: Response) -> ImportedDemonstrationOut:
     """Add an exported archive as a new demonstration (new ids; same name, steps, poses and
     frames). The archive is checked whole first: a bad one is refused and changes nothing."""
     body = await _read_body(request, MAX_UPLOAD_BYTES)
@@ -139,7 +140,8 @@ def content_disposition(name: str, demonstration_id: int) -> str:
     """``attachment`` with an ASCII file name made from the demonstration's name (and the
     name itself, UTF-8, for clients that read ``filename*``)."""
     ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode()
-    stem = re.sub(r"[^A-Za-z0-9._-]+", "-", ascii_name).strip("-._")[:80] or f"demonstration-{demonstration_id}"
+    stem = re.sub(r"[^A-Za-z0-9._-]+", "-",
+                  ascii_name).strip("-._")[:80] or f"demonstration-{demonstration_id}"
     utf8_stem = " ".join(re.sub(r'[\x00-\x1f\x7f/\\"<>:|?*]', " ", name).split()).strip(" .-")[:80] or stem
     return (f'attachment; filename="{stem}{ARCHIVE_SUFFIX}"; '
             f"filename*=UTF-8''{quote(utf8_stem + ARCHIVE_SUFFIX, safe='')}")

@@ -67,7 +67,8 @@ def list_demonstrations(
 ) -> DemonstrationPageOut:
     """Newest first, with their step counts."""
     page = store.list_demonstrations(session, offset, limit)
-    return DemonstrationPageOut(items=[DemonstrationSummaryOut.from_demonstration(s.demonstration, s.step_count)
+    return DemonstrationPageOut(items=[DemonstrationSummaryOut.from_demonstration(s.demonstration,
+                                                                                  s.step_count)
                                        for s in page.items],
                                 total=page.total, offset=offset, limit=limit)
 

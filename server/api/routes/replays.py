@@ -16,7 +16,8 @@ RESPONSES = {404: {"description": "unknown demonstration or step"},
 
 @router.post("/demonstrations/{demonstration_id}/replay", response_model=ReplayRunOut,
              status_code=status.HTTP_202_ACCEPTED, responses=RESPONSES)
-def replay_demonstration(demonstration_id: int, body: ReplayRequest, service: ReplayServiceDep) -> ReplayRunOut:
+def replay_demonstration(demonstration_id: int, body: ReplayRequest,
+                         service: ReplayServiceDep) -> ReplayRunOut:
     run = service.start(demonstration_id, body.first, body.last, speed=body.speed,
                         controllers=body.controllers, controllers_by_position=body.controllers_by_position)
     return ReplayRunOut.from_row(run)
@@ -35,7 +36,8 @@ def replay_step(demonstration_id: int, step_id: int, body: StepReplayRequest,
 def list_replays(service: ReplayServiceDep, demonstration_id: IdFilterQuery = None,
                  offset: OffsetQuery = 0, limit: LimitQuery = 50) -> ReplayRunList:
     rows, total = service.list(demonstration_id, offset, limit)
-    return ReplayRunList(items=[ReplayRunOut.from_row(r) for r in rows], total=total, offset=offset, limit=limit)
+    return ReplayRunList(items=[ReplayRunOut.from_row(r) for r in rows], total=total, offset=offset,
+                         limit=limit)
 
 
 @router.get("/replays/{run_id}", response_model=ReplayRunOut, responses={404: {"description": "unknown run"}})

@@ -40,19 +40,23 @@ def train_step(demonstration_id: int, step_id: int, session: SessionDep, trainin
     try:  # the kind's own config model: a bad field is named like any other of the body
         config = get_kind(body.kind).config.model_validate(body.config or {})
     except ValidationError as exc:
-        raise RequestValidationError([{**e, "loc": ("body", "config", *e["loc"])} for e in exc.errors()]) from None
+        raise RequestValidationError([{**e, "loc": ("body", "config", *e["loc"])}
+                                      for e in exc.errors()]) from None
     return TrainingRunOut.from_row(training.train(session, step_id, config, body.kind))
 
 
 @router.get("/training-runs", response_model=TrainingRunList)
 def list_training_runs(session: SessionDep, training: TrainingDep, step_id: IdFilterQuery = None,
-                       kind: Annotated[str | None, Query(max_length=32, description="only runs of this kind")] = None,
+                       kind: Annotated[str | None,
+                                       Query(max_length=32, description="only runs of this kind")] = None,
                        offset: OffsetQuery = 0, limit: LimitQuery = 50) -> TrainingRunList:
     rows, total = training.list(session, step_id, kind, offset, limit)
-    return TrainingRunList(items=[TrainingRunOut.from_row(r) for r in rows], total=total, offset=offset, limit=limit)
+    return TrainingRunList(items=[TrainingRunOut.from_row(r) for r in rows], total=total, offset=offset,
+                           limit=limit)
 
 
-@router.get("/training-runs/{run_id}", response_model=TrainingRunOut, responses={404: {"description": "unknown run"}})
+@router.get("/training-runs/{run_id}", response_model=TrainingRunOut,
+            responses={404: {"description": "unknown run"}})
 def get_training_run(run_id: int, session: SessionDep, training: TrainingDep) -> TrainingRunOut:
     return TrainingRunOut.from_row(training.get(session, run_id))
 

@@ -45,7 +45,8 @@ def jenga(tmp_path_factory):
 def test_a_round_object_is_aligned_in_position_only_and_picked(spool, move):
     demonstration_id, pick_id, _ = spool.demo
     dx, dy, turn = move
-    spot = Placement(DEMONSTRATED_AT[0] + dx, DEMONSTRATED_AT[1] + dy, spool.demonstrated_yaw + math.radians(turn))
+    spot = Placement(DEMONSTRATED_AT[0] + dx, DEMONSTRATED_AT[1] + dy, spool.demonstrated_yaw
+                     + math.radians(turn))
     trial = run_trial(spool, "spool", demonstration_id, pick_id, spot, "smart")
     assert trial["success"], trial
     assert trial["servo_status"] == "converged" and trial["pick_controller"] == "smart_grasp"
