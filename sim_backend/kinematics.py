@@ -48,8 +48,8 @@ class Workspace:
     upper: tuple[float, float, float] = (0.85, 0.65, 0.85)
 
     def contains(self, position, margin: float = 1e-6) -> bool:
-        return all(lo - margin <= v <= hi + margin for v, lo,
-                   hi in zip(position, self.lower, self.upper, strict=False))
+        return all(lo - margin <= v <= hi + margin
+                   for v, lo, hi in zip(position, self.lower, self.upper, strict=False))
 
     def clamp(self, position) -> np.ndarray:
         return np.clip(np.asarray(position, float), self.lower, self.upper)

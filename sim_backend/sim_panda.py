@@ -643,8 +643,8 @@ class SimPanda(Robot):
                                            self.config.settle_timeout, {"kind": "joint"}),
                          stop_generation)
 
-    def plan_cartesian(self, pose: Pose, start_q: Sequence[float] | None = None) -> tuple[np.ndarray,
-                                                                                          np.ndarray]:
+    def plan_cartesian(self, pose: Pose,
+                       start_q: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """IK waypoints (N x 7) along the straight line from the current pose to ``pose``, and
         the interpolation parameter of each. Refuses if any point is unreachable."""
         assert self._kin is not None
@@ -852,9 +852,8 @@ class SimPanda(Robot):
     def _check_joint_limits(self, q: np.ndarray) -> None:
         if not within_joint_limits(q):
             bad = [f"joint {i + 1} = {v:.3f} rad is outside [{lo:.4f}, {hi:.4f}]"
-                   for i, (v, lo,
-                           hi) in enumerate(zip(q, JOINT_LOWER, JOINT_UPPER,
-                                                strict=False)) if not lo <= v <= hi]
+                   for i, (v, lo, hi) in enumerate(zip(q, JOINT_LOWER, JOINT_UPPER, strict=False))
+                   if not lo <= v <= hi]
             raise MotionRefused("; ".join(bad))
 
     def _check_workspace(self, position, what: str) -> None:

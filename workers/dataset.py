@@ -202,8 +202,8 @@ def object_silhouette(frame: np.ndarray, radius: int = 110,
     ys, xs = np.mgrid[:height, :width]
     distance = np.hypot(xs - cx, ys - cy)
     table = np.median(frame[(distance > radius) & (distance < outer)].astype(np.float32), axis=0)
-    differs = (np.linalg.norm(frame.astype(np.float32) - table,
-                              axis=2) > colour_distance) & (distance < radius)
+    differs = ((np.linalg.norm(frame.astype(np.float32) - table, axis=2) > colour_distance)
+               & (distance < radius))
     mask = cv2.morphologyEx(differs.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))
     count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask)

@@ -122,8 +122,8 @@ def decode_angle(o1, o2):
     if isinstance(o1, torch.Tensor) or isinstance(o2, torch.Tensor):
         return (0.5 * torch.atan2(torch.as_tensor(o2), torch.as_tensor(o1))).clamp(-PHI_LIMIT, PHI_LIMIT)
     phi = 0.5 * np.arctan2(o2, o1)
-    return float(np.clip(phi, -PHI_LIMIT, PHI_LIMIT)) if np.ndim(phi) == 0 else np.clip(phi, -PHI_LIMIT,
-                                                                                        PHI_LIMIT)
+    return (float(np.clip(phi, -PHI_LIMIT, PHI_LIMIT)) if np.ndim(phi) == 0
+            else np.clip(phi, -PHI_LIMIT, PHI_LIMIT))
 
 
 # --- frames and maps ------------------------------------------------------------------------

@@ -232,8 +232,7 @@ def run_trial(cell: Workcell, name: str, demonstration_id: int, pick_id: int, pl
             "held": pick.get("holding_object") if pick else None,
             "refused_places": details.get("refused_places", []), "clearance": details.get("clearance"),
             "search_and_grasp_s": details.get("search_and_grasp_s"), "servo_iterations": servo.get("iterations"),
-            "servo_status": servo.get("status"), "error": next((r["error"] for r in results if r["error"]),
-                                                               None)}
+            "servo_status": servo.get("status"), "error": next((r["error"] for r in results if r["error"]), None)}
 
 
 VARIANTS = ("smart", "cartesian", "clutter")
@@ -243,8 +242,7 @@ def summarise(trials: list[dict]) -> dict:
     ok = [t for t in trials if t["success"]]
     times = [t["search_and_grasp_s"] for t in trials if t["search_and_grasp_s"] is not None]
     iterations = [t["servo_iterations"] for t in trials if t["servo_iterations"] is not None]
-    return {"trials": len(trials), "succeeded": len(ok), "success_rate": len(ok) / len(trials) if trials
-            else 0.0,
+    return {"trials": len(trials), "succeeded": len(ok), "success_rate": len(ok) / len(trials) if trials else 0.0,
             "mean_search_and_grasp_s": statistics.mean(times) if times else None,
             "mean_servo_iterations": statistics.mean(iterations) if iterations else None}
 

@@ -44,8 +44,8 @@ def focal_px(camera: WristCameraSpec, height: int) -> float:
     return (height / 2) / math.tan(math.radians(camera.vertical_fov_deg) / 2)
 
 
-def project(point: np.ndarray, camera: WristCameraSpec, width: int, height: int) -> tuple[float, float,
-                                                                                          float]:
+def project(point: np.ndarray, camera: WristCameraSpec, width: int,
+            height: int) -> tuple[float, float, float]:
     """Pixel (x, y) of a point given in the end-effector frame, and its depth (metres along the
     optical axis; not positive: behind the camera)."""
     eye, forward, right, down = _axes(camera)

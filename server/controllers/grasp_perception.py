@@ -94,8 +94,8 @@ def read_frame(model: GraspNet, rgb: np.ndarray, near: tuple[float, float] | Non
             search = np.where(inside, q_map, -np.inf)
     row, col = np.unravel_index(int(np.argmax(search)), q_map.shape)
     px, py = cell_to_pixel(*plateau_centre(q_map, row, col))
-    return Reading(px, py, float(q_map[row, col]), float(angle_map[row, col]), int(row),
-                   int(col)), q_map, angle_map
+    return (Reading(px, py, float(q_map[row, col]), float(angle_map[row, col]), int(row), int(col)),
+            q_map, angle_map)
 
 
 TURN_SEARCH_STEPS = 36

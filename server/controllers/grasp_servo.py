@@ -216,8 +216,8 @@ class GraspServo:
         omega = 0.0 if converged else math.copysign(
             c.max_angular_speed * bezier_speed(abs(turn) / PHI_LIMIT, c.bezier), turn)
         # image right = EE +y, image down = EE -x
-        vx, vy = (-ey / self.error_px * speed, ex / self.error_px * speed) if self.error_px > 1e-9 else (0.0,
-                                                                                                         0.0)
+        vx, vy = ((-ey / self.error_px * speed, ex / self.error_px * speed) if self.error_px > 1e-9
+                  else (0.0, 0.0))
         self.view = ServoView(q_map, angle_map, reading, self.mirrored, turn, self.iterations,
                               (vx, vy, omega))
         self.faint = self.faint + 1 if faint else 0

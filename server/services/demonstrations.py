@@ -196,8 +196,8 @@ def check_orientation(orientation: Sequence[float]) -> list[float]:
 def check_joints(joint_positions: Sequence[float]) -> list[float]:
     values = _finite(joint_positions, "joint_positions", 7)
     bad = [f"joint {i + 1} = {v:.4f} rad is outside [{lo:.4f}, {hi:.4f}]"
-           for i, (v, lo,
-                   hi) in enumerate(zip(values, JOINT_LOWER, JOINT_UPPER, strict=True)) if not lo <= v <= hi]
+           for i, (v, lo, hi) in enumerate(zip(values, JOINT_LOWER, JOINT_UPPER, strict=True))
+           if not lo <= v <= hi]
     if bad:
         raise InvalidRequest("joint_positions beyond the joint limits: " + "; ".join(bad))
     return values

@@ -134,8 +134,8 @@ class PandaModel:
                 known.add(joint.child)
                 pending.remove(joint)
 
-    def link_poses(self, joint_positions: Sequence[float], gripper_width: float = 0.0) -> dict[str,
-                                                                                               np.ndarray]:
+    def link_poses(self, joint_positions: Sequence[float],
+                   gripper_width: float = 0.0) -> dict[str, np.ndarray]:
         """Every link's pose for the 7 arm joint angles (radians) and the gripper width (metres)."""
         values = dict(zip(ARM_JOINT_NAMES, map(float, joint_positions), strict=False))
         for name in FINGER_JOINT_NAMES:

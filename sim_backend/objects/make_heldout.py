@@ -43,8 +43,8 @@ LYING = (0.0, math.pi / 2, 0.0)  # a cylinder's axis along x
 
 
 def objects() -> dict[str, tuple[float, list[str]]]:
-    blue, white, grey, black = (0.15, 0.35, 0.8, 1), (0.92, 0.92, 0.9, 1), (0.55, 0.55, 0.58, 1), (0.1, 0.1,
-                                                                                                   0.1, 1)
+    blue, white, grey, black = ((0.15, 0.35, 0.8, 1), (0.92, 0.92, 0.9, 1),
+                                (0.55, 0.55, 0.58, 1), (0.1, 0.1, 0.1, 1))
     ring = []
     for i in range(14):  # the tape roll: a ring of segments, outer radius 3 cm, wall 1.1 cm
         a = 2 * math.pi * i / 14

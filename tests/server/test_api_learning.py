@@ -203,8 +203,8 @@ def test_other_demonstrations_hover_frames_show_as_negatives(trained, pick_demon
 
 
 @pytest.mark.parametrize("params, message", [({"n": 0}, "query.n"), ({"n": 65}, "query.n"),
-                                             ({"seed": -1}, "query.seed"), ({"columns": 17},
-                                                                            "query.columns")])
+                                             ({"seed": -1}, "query.seed"),
+                                             ({"columns": 17}, "query.columns")])
 def test_bad_preview_parameters_are_422_naming_them(trained, params, message):
     _, client, demo, _, pick, _ = trained
     response = client.get(url(demo, pick, "dataset-preview"), params=params)

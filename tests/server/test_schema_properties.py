@@ -111,8 +111,8 @@ def test_any_nonzero_quaternion_is_a_rotation_that_roll_pitch_yaw_reproduces(q):
     # Within 1e-5, except within ~1e-3 rad of gimbal lock (pitch at +-90 degrees), where roll and
     # yaw blur into each other and the split between them is good to about cos(pitch).
     near_lock = abs(math.cos(pitch)) < 1e-3
-    assert np.allclose(rotation_matrix(rebuilt), m, atol=1e-5
-                       + (2 * abs(math.cos(pitch)) if near_lock else 0.0))
+    assert np.allclose(rotation_matrix(rebuilt), m,
+                       atol=1e-5 + (2 * abs(math.cos(pitch)) if near_lock else 0.0))
 
 
 # -- request bodies ------------------------------------------------------------------------------

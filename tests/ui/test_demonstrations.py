@@ -43,8 +43,8 @@ def test_duplicate_export_and_import_round_trip(page, lab, tmp_path, screenshots
     expect(page.locator("#messages")).to_contain_text("Imported “round trip (copy)” (2 steps)")
     # the import opens the new demonstration (same name as the copy): wait for the list to show it
     imported_id = lab.wait_until(
-        lambda: (i := int(page.locator("#demos li.open").get_attribute("data-id"))) not in (original_id,
-                                                                                            copy_id) and i,
+        lambda: (i := int(page.locator("#demos li.open").get_attribute("data-id"))) not in (
+            original_id, copy_id) and i,
         what="the imported demonstration opened")
     assert steps_of(lab, imported_id) == steps_of(lab, original_id)
     expect(page.locator("#steps li.step img.thumb")).to_have_count(2)

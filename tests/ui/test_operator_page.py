@@ -92,8 +92,8 @@ def test_help_overlay_lists_every_shortcut_and_buttons_show_theirs(page, screens
     actions = {s["action"] for s in shortcuts}
     for button in page.locator("button[data-action]").all():
         if button.get_attribute("data-action") in actions:
-            assert re.search(r"\(.+\)$", button.get_attribute("title")
-                             or ""), button.get_attribute("data-action")
+            assert re.search(r"\(.+\)$", button.get_attribute("title") or ""), \
+                button.get_attribute("data-action")
     expect(page.locator("button[data-action=record-pick]")).to_have_attribute("title", re.compile(r"\(P\)"))
     expect(page.locator("button[data-action=estop]")).to_have_attribute("title", re.compile("Escape"))
 

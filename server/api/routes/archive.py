@@ -140,8 +140,8 @@ def content_disposition(name: str, demonstration_id: int) -> str:
     """``attachment`` with an ASCII file name made from the demonstration's name (and the
     name itself, UTF-8, for clients that read ``filename*``)."""
     ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode()
-    stem = re.sub(r"[^A-Za-z0-9._-]+", "-",
-                  ascii_name).strip("-._")[:80] or f"demonstration-{demonstration_id}"
+    stem = (re.sub(r"[^A-Za-z0-9._-]+", "-", ascii_name).strip("-._")[:80]
+            or f"demonstration-{demonstration_id}")
     utf8_stem = " ".join(re.sub(r'[\x00-\x1f\x7f/\\"<>:|?*]', " ", name).split()).strip(" .-")[:80] or stem
     return (f'attachment; filename="{stem}{ARCHIVE_SUFFIX}"; '
             f"filename*=UTF-8''{quote(utf8_stem + ARCHIVE_SUFFIX, safe='')}")

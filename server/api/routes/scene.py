@@ -57,8 +57,8 @@ def set_object_pose(name: str, body: ObjectPoseRequest, scene: SceneServiceDep) 
 
 
 @router.post("/objects/{name}/randomize", response_model=SceneObjectOut, responses=UNKNOWN_OBJECT)
-def randomize_object(name: str, scene: SceneServiceDep, body: RandomizeRequest
-                     | None = None) -> SceneObjectOut:
+def randomize_object(name: str, scene: SceneServiceDep,
+                     body: RandomizeRequest | None = None) -> SceneObjectOut:
     """Put an object at a uniformly random pose in the ranges (default: the placement region,
     any yaw); the same seed gives the same pose."""
     body = body or RandomizeRequest()
