@@ -5,10 +5,10 @@ Usage::
     app = create_app()                      # settings from the environment, a new SimPanda
     app = create_app(settings, robot=sim)   # e.g. tests: a robot that is already connected
 
-The database is migrated to the latest schema and the robot connected in the lifespan, not at import or in ``create_app`` (which raises
-``ValueError`` for settings that cannot make a robot, such as an unknown scene preset). A robot
-passed in stays connected at shutdown (its owner disconnects it); one the app created is
-disconnected.
+The database is migrated to the latest schema and the robot connected in the lifespan, not at
+import or in ``create_app`` (which raises ``ValueError`` for settings that cannot make a robot,
+such as an unknown scene preset). A robot passed in stays connected at shutdown (its owner
+disconnects it); one the app created is disconnected.
 """
 
 from __future__ import annotations

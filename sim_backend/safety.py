@@ -210,7 +210,8 @@ class SafeRobot(Robot):
             linear = linear * (max_linear / norm)
         angular_z = float(np.clip(angular_z, -max_angular, max_angular))
         pose = self.backend.get_state().ee_pose
-        rotation = np.array(p.getMatrixFromQuaternion(pose.orientation)).reshape(3, 3) if frame == "tool" else np.eye(3)
+        rotation = (np.array(p.getMatrixFromQuaternion(pose.orientation)).reshape(3, 3) if frame == "tool"
+                    else np.eye(3))
         velocity = rotation @ linear  # base frame
         position = np.asarray(pose.position, float)
         lower, upper = np.asarray(limits.workspace.lower), np.asarray(limits.workspace.upper)

@@ -256,7 +256,8 @@ class _GripperMotion(_Motion):
         # Each finger's target moves at the gripper speed toward half the target width.
         goal = self.width / 2
         step = self.speed * t
-        target = max(goal, self.from_position - step) if goal < self.from_position else min(goal, self.from_position + step)
+        target = (max(goal, self.from_position - step) if goal < self.from_position
+                  else min(goal, self.from_position + step))
         sim._command_fingers(target, self.force)
         positions, velocities = sim._finger_states()
         width = float(sum(positions))

@@ -362,7 +362,8 @@ class SampleGenerator:
         object seen half off-centre) are seen far more often than uniform sampling would show
         them, though they make up a tiny share of the frame."""
         if len(q_maps) != self.hover_count:
-            raise ValueError(f"q_maps: expected {self.hover_count} maps, one per hover frame, got {len(q_maps)}")
+            raise ValueError(f"q_maps: expected {self.hover_count} maps, one per hover frame, got "
+                             f"{len(q_maps)}")
         d = self.config.negative_min_offset
         maps: list[torch.Tensor | None] = []
         for i, q in enumerate(q_maps):

@@ -320,7 +320,8 @@ def train(hover_frames: Sequence[np.ndarray] | np.ndarray,
         log.info("trained %d iterations in %.1f s (%.0f%% generating samples)%s", done, total,
                  100 * timings["data_share"], " (stopped)" if stopped else "")
         return TrainingResult(state_dict_to_bytes(model.state_dict()), _to_bytes(optimizer.state_dict()),
-                              iteration, curve, first, metrics, timings, stopped, config.model_dump(mode="json"))
+                              iteration, curve, first, metrics, timings, stopped,
+                              config.model_dump(mode="json"))
     finally:
         scope.close()
         torch.set_num_threads(previous_threads)

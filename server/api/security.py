@@ -54,8 +54,10 @@ _WRONG_TOKEN = ("the API token is wrong: send the server's COBOT_API_TOKEN, as "
                 f"'Authorization: Bearer <token>' or ?{TOKEN_QUERY_PARAMETER}=<token>")
 _WRONG_SCHEME = "the Authorization header must be 'Bearer <token>', with the server's COBOT_API_TOKEN"
 # A WebSocket close reason is at most 123 bytes: the same two cases, shorter.
-_WEBSOCKET_NO_TOKEN = f"this server requires its API token (COBOT_API_TOKEN): add ?{TOKEN_QUERY_PARAMETER}=<token>"
-_WEBSOCKET_WRONG_TOKEN = f"the API token is wrong: add ?{TOKEN_QUERY_PARAMETER}=<the server's COBOT_API_TOKEN>"
+_WEBSOCKET_NO_TOKEN = ("this server requires its API token (COBOT_API_TOKEN): "
+                       f"add ?{TOKEN_QUERY_PARAMETER}=<token>")
+_WEBSOCKET_WRONG_TOKEN = ("the API token is wrong: "
+                          f"add ?{TOKEN_QUERY_PARAMETER}=<the server's COBOT_API_TOKEN>")
 
 
 def large_body_limits() -> dict[str, int]:

@@ -99,7 +99,8 @@ def wait_until_training(client: httpx.Client, run_id: int, timeout: float = 120.
         if run["status"] == "running" and run["iteration"] > 0:
             return run
         if run["status"] not in ("queued", "running"):
-            raise SystemExit(f"cobot bench camera: training run {run_id} ended ({run['status']}): {run.get('error')}")
+            raise SystemExit(f"cobot bench camera: training run {run_id} ended ({run['status']}): "
+                             f"{run.get('error')}")
         time.sleep(0.2)
     raise SystemExit(f"cobot bench camera: training run {run_id} did not start training in {timeout:.0f} s")
 

@@ -23,7 +23,8 @@ def machine_description() -> str:
             packages.append(f"{name} {version(name)}")
         except PackageNotFoundError:
             pass
-    return f"{cpu}, Python {platform.python_version()}, {', '.join(packages)}, {platform.system()} {platform.release()}"
+    return (f"{cpu}, Python {platform.python_version()}, {', '.join(packages)}, "
+            f"{platform.system()} {platform.release()}")
 
 
 def write_json(path: str | None, results: dict) -> None:

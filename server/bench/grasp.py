@@ -228,11 +228,13 @@ def run_trial(cell: Workcell, name: str, demonstration_id: int, pick_id: int, pl
     details = (pick or {}).get("details") or {}
     servo = details.get("servo") or {}
     return {"success": success, "wall_s": time.perf_counter() - started,
-            "pick_outcome": pick["outcome"] if pick else None, "pick_controller": pick["controller"] if pick else None,
+            "pick_outcome": pick["outcome"] if pick else None,
+            "pick_controller": pick["controller"] if pick else None,
             "held": pick.get("holding_object") if pick else None,
             "refused_places": details.get("refused_places", []), "clearance": details.get("clearance"),
-            "search_and_grasp_s": details.get("search_and_grasp_s"), "servo_iterations": servo.get("iterations"),
-            "servo_status": servo.get("status"), "error": next((r["error"] for r in results if r["error"]), None)}
+            "search_and_grasp_s": details.get("search_and_grasp_s"),
+            "servo_iterations": servo.get("iterations"), "servo_status": servo.get("status"),
+            "error": next((r["error"] for r in results if r["error"]), None)}
 
 
 VARIANTS = ("smart", "cartesian", "clutter")
@@ -242,7 +244,8 @@ def summarise(trials: list[dict]) -> dict:
     ok = [t for t in trials if t["success"]]
     times = [t["search_and_grasp_s"] for t in trials if t["search_and_grasp_s"] is not None]
     iterations = [t["servo_iterations"] for t in trials if t["servo_iterations"] is not None]
-    return {"trials": len(trials), "succeeded": len(ok), "success_rate": len(ok) / len(trials) if trials else 0.0,
+    return {"trials": len(trials), "succeeded": len(ok),
+            "success_rate": len(ok) / len(trials) if trials else 0.0,
             "mean_search_and_grasp_s": statistics.mean(times) if times else None,
             "mean_servo_iterations": statistics.mean(iterations) if iterations else None}
 
@@ -320,7 +323,8 @@ def run(argv: list[str]) -> int:
 
 def markdown_table(results: dict, objects: tuple[str, ...], variants: tuple[str, ...]) -> str:
     header = "| object | " + " | ".join(
-        f"{v}: success | {v}: search+grasp (sim s) | {v}: servo iterations" if v != "cartesian" else "cartesian: success"
+        f"{v}: success | {v}: search+grasp (sim s) | {v}: servo iterations"
+        if v != "cartesian" else "cartesian: success"
         for v in variants) + " |"
     rule = "|" + "---|" * (1 + sum(3 if v != "cartesian" else 1 for v in variants))
     lines = [header, rule]

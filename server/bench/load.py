@@ -162,11 +162,12 @@ def run(argv: list[str]) -> int:
     print(f"{args.viewers} viewers + {args.rate:g} requests/s for {args.seconds:g} s: "
           f"{results['requests_answered']}/{results['requests_sent']} answered, {results['errors']} errors")
     if latency:
-        print(f"API latency: median {latency['median']:.1f} ms, p99 {latency['p99']:.1f} ms, max {latency['max']:.1f} ms")
+        print(f"API latency: median {latency['median']:.1f} ms, p99 {latency['p99']:.1f} ms, max "
+              f"{latency['max']:.1f} ms")
     if fps:
         print(f"camera per viewer: median {fps['median']:.1f} fps, min {fps['min']:.1f} fps")
-    print(f"server memory: {rss['start']:.0f} MiB at the start, {rss['end']:.0f} at the end, peak {rss['peak']:.0f}, "
-          f"{rss['second_half_growth']:+.1f} over the second half")
+    print(f"server memory: {rss['start']:.0f} MiB at the start, {rss['end']:.0f} at the end, peak "
+          f"{rss['peak']:.0f}, {rss['second_half_growth']:+.1f} over the second half")
     for sample in results["error_samples"]:
         print(f"  error: {sample}")
     write_json(args.json, results)

@@ -100,7 +100,8 @@ def replay_once(robot: SimPanda, steps: list[StepTarget], controller_name: str) 
     bx, by, _ = robot.bin_center
     in_bin = abs(c[0] - bx) < 0.13 and abs(c[1] - by) < 0.13 and c[2] < 0.08
     return {"success": in_bin, "motion_seconds": motion_seconds, "wall_seconds": wall_seconds,
-            "tracking_max_mm": 1000 * max(errors_max), "tracking_mean_mm": 1000 * statistics.mean(errors_mean)}
+            "tracking_max_mm": 1000 * max(errors_max),
+            "tracking_mean_mm": 1000 * statistics.mean(errors_mean)}
 
 
 def run(argv: list[str]) -> int:

@@ -153,7 +153,8 @@ def report(results: dict) -> None:
         t, m = r["timings"], r["metrics"]
         line = (f"  run {i}: {t['total_s']:.1f} s ({100 * t['data_share']:.0f}% generating samples), "
                 f"{t['samples_per_s']:.0f} samples/s; Q accuracy {100 * m['q_accuracy']:.1f}%, "
-                f"angle error {m['angle_error_rad']:.3f} rad ({m['angle_error_in_range_rad']:.3f} within +-45 deg)")
+                f"angle error {m['angle_error_rad']:.3f} rad "
+                f"({m['angle_error_in_range_rad']:.3f} within +-45 deg)")
         if "placement_check" in r:
             p = r["placement_check"]
             line += (f"; moved object: max {p['max_cell_error']:.2f} cells off, "

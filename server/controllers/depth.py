@@ -87,7 +87,8 @@ def approach_clearance(depth: np.ndarray, camera: WristCameraSpec,
     points = lift(depth, camera, rows, cols) - np.asarray(grasp_point, float)
     across, along_fingers, rise = np.abs(points[:, 0]), np.abs(points[:, 1]), -points[:, 2]
     palm = (along_fingers <= PALM_ZONE[0]) & (across <= PALM_ZONE[1])
-    fingers = (along_fingers >= FINGER_ZONE[0]) & (along_fingers <= FINGER_ZONE[1]) & (across <= FINGER_ZONE[2])
+    fingers = ((along_fingers >= FINGER_ZONE[0]) & (along_fingers <= FINGER_ZONE[1])
+               & (across <= FINGER_ZONE[2]))
 
     def highest(mask: np.ndarray) -> float:
         return float(np.percentile(rise[mask], TOP_PERCENTILE)) if mask.any() else float("-inf")

@@ -208,7 +208,8 @@ def cluster_turns(estimates: Sequence[float], tolerance: float = 0.25) -> list[l
         else:
             clusters.append([estimate])
     # the first and last of the sorted estimates may belong together across +-pi
-    if len(clusters) > 1 and abs(wrap_angle(circular_mean(clusters[0]) - circular_mean(clusters[-1]))) < tolerance:
+    if (len(clusters) > 1
+            and abs(wrap_angle(circular_mean(clusters[0]) - circular_mean(clusters[-1]))) < tolerance):
         clusters[0] += clusters.pop()
     return sorted(clusters, key=len, reverse=True)
 

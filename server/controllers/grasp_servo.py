@@ -182,7 +182,8 @@ class GraspServo:
         self.view = None
         reading, q_map, angle_map = read_frame(self.model, rgb, self.near)
         if self.near is not None and near_any((reading.x, reading.y), observation.avoided, c.avoid_radius_px):
-            self.near, self.plan, self.planned_near_centre = None, None, False  # on a refused place: look again
+            # on a refused place: look again
+            self.near, self.plan, self.planned_near_centre = None, None, False
         turned = turned_about_approach(self.origin, observation.ee_orientation)
         oriented = self.symmetry != 0
         if self.near is None and reading.q >= threshold:

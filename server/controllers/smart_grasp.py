@@ -128,7 +128,8 @@ class SmartGraspController(Controller):
 
     def execute(self, context: StepContext) -> StepResult:
         step, robot = context.step, context.robot
-        if step.action not in self.needs.actions:  # the engine checks needs at run start; a direct call may not
+        # the engine checks needs at run start; a direct call may not
+        if step.action not in self.needs.actions:
             return StepResult(Outcome.REFUSED, self.name, 0.0,
                               error=f"smart_grasp runs pick steps only, this is a {step.action!r} step")
         hover = context.previous

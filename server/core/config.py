@@ -66,7 +66,8 @@ class Settings(BaseSettings):
     ``COBOT_DEFAULT_CONTROLLERS='{"move": "cartesian", "pick": "cartesian", "place": "cartesian"}'``."""
     workspace_lower: tuple[float, float, float] = Workspace().lower
     """Lower corner (x, y, z metres, robot base frame) of the box the end effector must stay in,
-    for every motion (jog, replay, controllers, 3D view), e.g. ``COBOT_WORKSPACE_LOWER='[0.2, -0.5, 0.02]'``."""
+    for every motion (jog, replay, controllers, 3D view), e.g.
+    ``COBOT_WORKSPACE_LOWER='[0.2, -0.5, 0.02]'``."""
     workspace_upper: tuple[float, float, float] = Workspace().upper
     """Upper corner of that box."""
     speed_limit: float = Field(1.0, gt=0.0, le=1.0)
@@ -93,7 +94,8 @@ class Settings(BaseSettings):
     def _every_action_has_a_controller(cls, value: dict[str, str]) -> dict[str, str]:
         actions = set(ACTIONS)
         if set(value) != actions:
-            raise ValueError(f"give a controller for exactly the actions {sorted(actions)}, got {sorted(value)}")
+            raise ValueError(f"give a controller for exactly the actions {sorted(actions)}, got "
+                             f"{sorted(value)}")
         return value
 
     @field_validator("cors_origins", mode="before")

@@ -85,7 +85,8 @@ def _publish(temporary: Path, destination: Path, force: bool) -> int:
         try:
             os.link(temporary, destination)  # fails if the name is taken, unlike a rename
         except FileExistsError:
-            raise BackupError(f"{destination} exists: choose another path, or --force to overwrite it") from None
+            raise BackupError(f"{destination} exists: choose another path, "
+                              "or --force to overwrite it") from None
     return destination.stat().st_size
 
 
@@ -134,7 +135,8 @@ def _backup_sqlite(url: URL, destination: Path, force: bool) -> BackupResult:
             source.close()
         problems = sqlite_integrity_errors(temporary)
         if problems:
-            raise BackupError(f"the copy of {source_path} fails its integrity check: {'; '.join(problems[:5])}")
+            raise BackupError(f"the copy of {source_path} fails its integrity check: "
+                              f"{'; '.join(problems[:5])}")
         size = _publish(temporary, destination, force)
     return BackupResult(destination, "sqlite", size, revision, counts)
 

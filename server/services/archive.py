@@ -265,9 +265,11 @@ def _check_entries(infos: list[zipfile.ZipInfo], archive_size: int) -> None:
                                  "only stored and deflated entries are accepted")
         limit = MAX_MANIFEST_BYTES if name == MANIFEST_NAME else MAX_FRAME_BYTES
         if info.file_size > limit:
-            raise InvalidRequest(f"entry {name!r} declares {info.file_size} bytes; at most {limit} are accepted")
+            raise InvalidRequest(f"entry {name!r} declares {info.file_size} bytes; at most {limit} are "
+                                 "accepted")
         if info.file_size > RATIO_FREE_BYTES and info.file_size > MAX_RATIO * max(info.compress_size, 1):
-            raise InvalidRequest(f"entry {name!r} would inflate {info.file_size / max(info.compress_size, 1):.0f} "
+            raise InvalidRequest(f"entry {name!r} would inflate "
+                                 f"{info.file_size / max(info.compress_size, 1):.0f} "
                                  f"times (at most {MAX_RATIO}): refusing a likely zip bomb")
         total += info.file_size
     if total > MAX_TOTAL_BYTES:
@@ -345,7 +347,8 @@ def _check_frame(name: str, png: bytes, sha: str, width: int, height: int) -> No
     if declared is None:
         raise InvalidRequest(f"{name}: not a PNG image")
     if declared[0] * declared[1] > frame_store.MAX_FRAME_PIXELS:
-        raise InvalidRequest(f"{name}: a frame of {declared[0]}x{declared[1]} pixels is larger than 1920x1080")
+        raise InvalidRequest(f"{name}: a frame of {declared[0]}x{declared[1]} pixels is larger "
+                             "than 1920x1080")
     try:
         rgb = frame_store.decode_png(png)
     except InvalidRequest as exc:

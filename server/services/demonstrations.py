@@ -171,7 +171,8 @@ def check_controller(controller: str | None, action: str) -> str | None:
                              f"{', '.join(CONTROLLER_NAMES)} (or null for the action's default)")
     if not controller_runs(controller, action):
         raise InvalidRequest(f"controller {controller!r} only runs "
-                             f"{' and '.join(CONTROLLER_ACTIONS[controller])} steps; this step is a {action!r} step")
+                             f"{' and '.join(CONTROLLER_ACTIONS[controller])} steps; "
+                             f"this step is a {action!r} step")
     return controller
 
 

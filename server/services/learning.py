@@ -100,8 +100,9 @@ class GraspModels:
         self._lock = threading.Lock()
 
     def latest(self, session: Session, step_id: int) -> LoadedModel | None:
-        """The model of the step's latest checkpoint (:func:`~server.services.training_runs.latest_weights`), or
-        ``None`` if it has none. Call inside a transaction of ``session``."""
+        """The model of the step's latest checkpoint
+        (:func:`~server.services.training_runs.latest_weights`), or ``None`` if it has none. Call
+        inside a transaction of ``session``."""
         reference = runs.latest_checkpoint(session, step_id)
         if reference is None:
             return None

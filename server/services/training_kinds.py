@@ -69,7 +69,8 @@ def get_kind(name: str) -> RunKind:
     try:
         return _KINDS[name]
     except KeyError:
-        raise InvalidRequest(f"unknown training kind {name!r}: use one of {', '.join(sorted(_KINDS))}") from None
+        raise InvalidRequest(f"unknown training kind {name!r}: "
+                             f"use one of {', '.join(sorted(_KINDS))}") from None
 
 
 def kind_names() -> list[str]:

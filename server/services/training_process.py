@@ -100,7 +100,8 @@ class RunReaper:
         except Exception as exc:
             if database_unavailable(exc):
                 self._stale_grace_until = math.inf
-                raise ServiceUnavailable(f"the database is unavailable ({type(exc.orig or exc).__name__})") from exc
+                raise ServiceUnavailable(
+                    f"the database is unavailable ({type(exc.orig or exc).__name__})") from exc
             raise
         finally:
             database.dispose()

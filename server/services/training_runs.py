@@ -257,8 +257,9 @@ def claim_run(session: Session, run_id: int, worker_id: str, stale_after_s: floa
         now = database_now(session)
         result = session.execute(update(TrainingRun).where(
             TrainingRun.id == run_id,
-            (TrainingRun.status == "queued") | ((TrainingRun.status == "running")
-                                                & (TrainingRun.heartbeat_at < now - timedelta(seconds=stale_after_s))))
+            (TrainingRun.status == "queued")
+            | ((TrainingRun.status == "running")
+               & (TrainingRun.heartbeat_at < now - timedelta(seconds=stale_after_s))))
             .values(status="running", worker_id=worker_id, heartbeat_at=now, error=None,
                     started_at=func.coalesce(TrainingRun.started_at, now)))
     return result.rowcount == 1
@@ -375,7 +376,8 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
         except Exception as exc:  # noqa: BLE001 - the run records why it failed
             if database_unavailable(exc):  # not the run's fault: it goes stale and is re-queued
                 log.warning("training run %d: the database became unavailable while loading its "
-                            "data (%s); the run is re-queued once it is back", run_id, type(exc.orig).__name__)
+                            "data (%s); the run is re-queued once it is back", run_id,
+                            type(exc.orig).__name__)
                 return "stopped"
             return _fail(sessions, run_id, worker_id, exc)
 

@@ -24,7 +24,8 @@ def _geometry(shape: tuple) -> str:
 
 
 def _part(shape: tuple, xyz=(0, 0, 0), rpy=(0, 0, 0), rgba=(0.5, 0.5, 0.5, 1.0), name="part") -> str:
-    origin = f'<origin xyz="{xyz[0]:.4f} {xyz[1]:.4f} {xyz[2]:.4f}" rpy="{rpy[0]:.4f} {rpy[1]:.4f} {rpy[2]:.4f}"/>'
+    origin = (f'<origin xyz="{xyz[0]:.4f} {xyz[1]:.4f} {xyz[2]:.4f}" '
+              f'rpy="{rpy[0]:.4f} {rpy[1]:.4f} {rpy[2]:.4f}"/>')
     geometry = _geometry(shape)
     colour = " ".join(f"{c:.3f}" for c in rgba)
     return (f'    <visual>{origin}<geometry>{geometry}</geometry>'

@@ -349,7 +349,8 @@ BAD_ARCHIVES = {
             "steps.1.ee_position.0: Input should be a finite number"),
     "infinity": (_set_step(0, "gripper_width", float("inf")), "steps.0.gripper_width"),
     "non-unit-quaternion": (_set_step(0, "ee_orientation", [0.0, 0.0, 0.0, 1.01]),
-                            "steps.0.ee_orientation: Value error, quaternion (x, y, z, w) must have unit length"),
+                            "steps.0.ee_orientation: Value error, "
+                            "quaternion (x, y, z, w) must have unit length"),
     "unknown-action": (_set_step(0, "action", "jump"),
                        "steps.0.action: Input should be 'move', 'pick' or 'place'"),
     "pick-first": (_edit(_pick_first), "steps.0 is a pick, but a pick needs a step before it"),

@@ -62,7 +62,8 @@ def test_export_answers_a_zip_attachment(client, demonstration_id):
     response = client.get(f"/api/demonstrations/{demonstration_id}/export")
     assert response.status_code == 200
     assert response.headers["content-type"] == "application/zip"
-    assert response.headers["content-disposition"].startswith('attachment; filename="pick-the-duck.cobot.zip"')
+    assert response.headers["content-disposition"].startswith(
+        'attachment; filename="pick-the-duck.cobot.zip"')
     assert zipfile.ZipFile(io.BytesIO(response.content)).namelist()[0] == "manifest.json"
 
 

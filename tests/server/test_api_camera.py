@@ -115,7 +115,8 @@ def test_the_camera_model_says_where_the_image_centre_looks(client):
 
     info = client.get("/api/camera/info").json()
     assert (info["width"], info["height"]) == (640, 480)
-    assert info["fx"] == pytest.approx(info["height"] / 2 / math.tan(math.radians(info["vertical_fov_deg"]) / 2))
+    assert info["fx"] == pytest.approx(
+        info["height"] / 2 / math.tan(math.radians(info["vertical_fov_deg"]) / 2))
     eye, axis = np.array(info["mount_position"]), np.array(info["optical_axis"])
     t = -eye[0] / axis[0]  # where the optical axis meets the EE's approach (z) axis
     assert eye[1] + t * axis[1] == pytest.approx(0.0, abs=1e-9)

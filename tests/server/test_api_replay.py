@@ -162,7 +162,8 @@ def test_a_pick_that_misses_asks_for_another_example_until_one_is_recorded(clien
     assert pick["controller"] == "cartesian" and pick["details"]["fallback_from"] == "smart_grasp"
     step_url = f"/api/demonstrations/{demonstration_id}/steps/{pick_id}"
     assert client.get(step_url).json()["wants_example"] is True
-    assert client.get(f"/api/demonstrations/{demonstration_id}/steps/{hover_id}").json()["wants_example"] is False
+    assert client.get(
+        f"/api/demonstrations/{demonstration_id}/steps/{hover_id}").json()["wants_example"] is False
 
     recorded = client.post(f"{step_url}/examples", json={})
     assert recorded.status_code == 201, recorded.text

@@ -113,7 +113,8 @@ def test_export_of_an_import_is_the_same_archive_but_for_its_time(database, fres
     def contents(archive_bytes):
         z = zipfile.ZipFile(io.BytesIO(archive_bytes))
         manifest = json.loads(z.read("manifest.json"))
-        del manifest["exported_at"], manifest["demonstration"]["created_at"], manifest["demonstration"]["updated_at"]
+        del manifest["exported_at"], manifest["demonstration"]["created_at"], \
+            manifest["demonstration"]["updated_at"]
         return manifest, {name: z.read(name) for name in z.namelist() if name != "manifest.json"}
 
     assert contents(again) == contents(data)

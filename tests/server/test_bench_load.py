@@ -15,7 +15,8 @@ def test_the_load_benchmark_reports_every_request_every_viewer_and_the_servers_m
     assert status == 0 and results["errors"] == 0, results["error_samples"]
     # open loop: one request every 1/rate s, all answered
     assert results["requests_sent"] == 40 and results["requests_answered"] == 40
-    assert 0 < results["api_latency_ms"]["median"] <= results["api_latency_ms"]["p99"] <= results["api_latency_ms"]["max"]
+    assert (0 < results["api_latency_ms"]["median"] <= results["api_latency_ms"]["p99"]
+            <= results["api_latency_ms"]["max"])
     assert results["viewer_fps"]["min"] > 1.0  # both viewers received a stream of frames
     memory = results["server_rss_mib"]
     assert 50 < memory["start"] <= memory["peak"] and memory["end"] <= memory["peak"]

@@ -130,7 +130,8 @@ def test_the_services_are_configured_by_settings_alone(service, container_enviro
     assert all(name.startswith("COBOT_") for name in SERVICES[service].get("environment", {})), \
         "configure the cobot services only through COBOT_* variables"
     unknown = [name for name in environment
-               if name.startswith("COBOT_") and name.removeprefix("COBOT_").lower() not in Settings.model_fields]
+               if name.startswith("COBOT_")
+               and name.removeprefix("COBOT_").lower() not in Settings.model_fields]
     assert unknown == [], f"not settings (server/core/config.py): {unknown}"
     container_environment(service)  # and they validate
 

@@ -209,7 +209,8 @@ def test_a_long_drag_sends_only_the_newest_position_while_the_robot_moves(viewer
                   "position": position.tolist(), "wxyz": [w, x, y, z]})
         send({"type": "TransformControlsDragEndMessage", "name": GIZMO, "owner": ""})
         wait_for(lambda: np.linalg.norm(ee(client) - positions[-1]) < 2 * MM
-                 and not client.get("/api/robot/state").json()["moving"], 20, "the robot at the last position")
+                 and not client.get("/api/robot/state").json()["moving"],
+                 20, "the robot at the last position")
     motions = app.state.robot_service.last_motion.motion_id - before
     assert 1 <= motions < len(positions) / 2, motions
 

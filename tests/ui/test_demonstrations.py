@@ -49,7 +49,8 @@ def test_duplicate_export_and_import_round_trip(page, lab, tmp_path, screenshots
     assert steps_of(lab, imported_id) == steps_of(lab, original_id)
     expect(page.locator("#steps li.step img.thumb")).to_have_count(2)
     lab.wait_until(lambda: page.evaluate(
-        "() => [...document.querySelectorAll('#steps img.thumb')].every(i => i.complete && i.naturalWidth > 0)"),
+        "() => [...document.querySelectorAll('#steps img.thumb')]"
+        ".every(i => i.complete && i.naturalWidth > 0)"),
         what="the imported thumbnails")
     expect(page.locator("#demos li")).to_have_count(
         lab.ok(lab.api.get("/api/demonstrations?limit=200"))["total"])

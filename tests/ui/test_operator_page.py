@@ -53,7 +53,8 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     thumbnails = steps.locator("img.thumb")
     expect(thumbnails).to_have_count(4)
     wait_until(lambda: page.evaluate(
-        "() => [...document.querySelectorAll('#steps img.thumb')].every(i => i.complete && i.naturalWidth > 0)"),
+        "() => [...document.querySelectorAll('#steps img.thumb')]"
+        ".every(i => i.complete && i.naturalWidth > 0)"),
         what="the thumbnails to load")
     page.screenshot(path=screenshots / "02-recorded.png")
 
@@ -120,7 +121,8 @@ def test_buttons_record_edit_and_delete(page, api, lab):
     expect(step).to_have_count(1)
     select = step.locator("select.controller")
     select.select_option("cartesian")
-    wait_until(lambda: api.get(f"/api/demonstrations/{demo_id}").json()["steps"][0]["controller"] == "cartesian",
+    wait_until(lambda: api.get(f"/api/demonstrations/{demo_id}").json()["steps"][0]["controller"]
+               == "cartesian",
                what="the controller change")
     select.select_option("smart_grasp")  # grasps, so refused on a move step: the page says so
     expect(page.locator("#messages .message.error").first).to_contain_text("only runs pick steps")

@@ -9,8 +9,8 @@ TRAINING_TIMEOUT_MS = 180_000
 
 
 def loaded(page, selector: str) -> bool:
-    return page.evaluate("s => { const i = document.querySelector(s); return !!i && !i.hidden && i.complete && "
-                         "i.naturalWidth > 0; }", selector)
+    return page.evaluate("s => { const i = document.querySelector(s); "
+                         "return !!i && !i.hidden && i.complete && i.naturalWidth > 0; }", selector)
 
 
 def test_randomise_an_object_and_reset_the_scene(page, lab, screenshots):

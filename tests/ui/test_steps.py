@@ -95,7 +95,8 @@ def test_add_an_example_to_a_pick_step_by_button_and_by_keyboard(page, lab, pick
     lab.open_demo(page, "examples")
     pick = page.locator(f"#steps li.step[data-id='{pick_id}']")
     expect(pick).to_contain_text("0 extra examples")
-    expect(page.locator(f"#steps li.step[data-id='{move_id}'] button[data-action=add-example]")).to_have_count(0)
+    expect(page.locator(f"#steps li.step[data-id='{move_id}'] "
+                        "button[data-action=add-example]")).to_have_count(0)
     pick.locator("button[data-action=add-example]").click()
     expect(pick).to_contain_text("1 extra example")
     page.keyboard.press("x")  # the pick step is selected

@@ -132,7 +132,8 @@ def test_a_run_whose_worker_ended_before_it_claimed_the_run_is_trained_by_anothe
 
 
 def _training_processes() -> list[int]:
-    """Pids of the training child processes (``python -m server.services.training_process``) on this machine."""
+    """Pids of the training child processes (``python -m server.services.training_process``) on
+    this machine."""
     pids = []
     for entry in os.listdir("/proc"):
         if entry.isdigit():

@@ -34,7 +34,8 @@ def _record_pick(api: httpx.Client, name: str) -> tuple[int, int]:
 def _owner(run, workers: list[WorkerProcess]) -> WorkerProcess:
     """The worker that trains ``run`` (its worker id is host/pid/attempt)."""
     owners = [w for w in workers if run.worker_id is not None and run.worker_id.split("/")[1] == str(w.pid)]
-    assert len(owners) == 1, f"run {run.id} is trained by {run.worker_id!r}, none of {[w.pid for w in workers]}"
+    assert len(owners) == 1, (f"run {run.id} is trained by {run.worker_id!r}, "
+                              f"none of {[w.pid for w in workers]}")
     return owners[0]
 
 

@@ -67,7 +67,8 @@ def export_archive(demonstration_id: int, session: ReadSessionDep) -> Response:
     response_model=ImportedDemonstrationOut,
     openapi_extra=_ARCHIVE_BODY,
     responses={413: {"description": "the upload is larger than the limit"},
-               422: {"description": "not a valid archive (the message says what is wrong); nothing was written"}},
+               422: {"description": "not a valid archive (the message says what is wrong); nothing was "
+                                    "written"}},
 )
 async def import_archive(request: Request, database: DatabaseDep,
                          response: Response) -> ImportedDemonstrationOut:

@@ -68,7 +68,8 @@ def test_a_pick_that_closes_on_nothing_is_reported_missed(robot, demonstration):
 
 def test_cartesian_step_with_an_unreachable_line_is_refused_before_moving(robot, demonstration):
     bad = StepTarget(index=0, action="move", ee_position=(0.84, 0.6, 0.05),
-                     ee_orientation=top_down_orientation(0.0), joint_positions=demonstration[0].joint_positions)
+                     ee_orientation=top_down_orientation(0.0),
+                     joint_positions=demonstration[0].joint_positions)
     before = np.array(robot.get_state().joint_positions)
     result = default_registry().get("cartesian").execute(StepContext(robot=robot, step=bad, steps=[bad]))
     assert result.outcome is Outcome.REFUSED and "out of reach" in result.error
