@@ -5,10 +5,10 @@ Usage::
     app = create_app()                      # settings from the environment, a new SimPanda
     app = create_app(settings, robot=sim)   # e.g. tests: a robot that is already connected
 
-The database is migrated to the latest schema and the robot connected in the lifespan, not at import or in ``create_app`` (which raises
-``ValueError`` for settings that cannot make a robot, such as an unknown scene preset). A robot
-passed in stays connected at shutdown (its owner disconnects it); one the app created is
-disconnected.
+The database is migrated to the latest schema and the robot connected in the lifespan, not at
+import or in ``create_app`` (which raises ``ValueError`` for settings that cannot make a robot,
+such as an unknown scene preset). A robot passed in stays connected at shutdown (its owner
+disconnects it); one the app created is disconnected.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import contextlib
 import itertools
 import logging
 import threading
-from typing import AsyncIterator
+from collections.abc import AsyncIterator
 
 import anyio
 from fastapi import FastAPI
@@ -28,18 +28,18 @@ from server.api.routes import api_router
 from server.api.routes.ui import mount_frontend
 from server.api.schemas.robot import RobotStateOut
 from server.api.security import install_security, websocket_admission
+from server.controllers import GraspModel, default_registry
 from server.core.config import Settings
 from server.db.database import Database
+from server.services import training_runs
 from server.services.events import EventBus, publish_robot_state
 from server.services.frames import ThumbnailCache
 from server.services.learning import GraspModels
-from server.services import training_runs
-from server.services.training import TrainingService
-from server.controllers import GraspModel, default_registry
 from server.services.replay import ReplayEngine
 from server.services.replays import HEARTBEAT_S, ReplayService
 from server.services.robot import RobotService, build_sim_robot
 from server.services.scene import SceneService
+from server.services.training import TrainingService
 from server.services.training_events import publish_training_progress
 from server.services.training_process import RunReaper, training_queue
 from server.services.viewer import Viewer

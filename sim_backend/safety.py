@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import pybullet as p
@@ -103,7 +104,7 @@ class SafetyLimits:
         if not 0.0 < self.speed_limit <= 1.0:
             raise ValueError(f"speed_limit must be in (0, 1], got {self.speed_limit}")
         lower, upper = self.workspace.lower, self.workspace.upper
-        if not all(lo < hi for lo, hi in zip(lower, upper)):
+        if not all(lo < hi for lo, hi in zip(lower, upper, strict=False)):
             raise ValueError(f"the workspace's lower corner {lower} must be below its upper corner {upper} "
                              "on every axis")
 
@@ -159,7 +160,7 @@ class SafeRobot(Robot):
     def _check_joint_limits(self, q: np.ndarray) -> None:
         lower, upper = np.asarray(self.limits.joint_lower), np.asarray(self.limits.joint_upper)
         bad = [f"joint {i + 1} = {v:.3f} rad is outside [{lo:.4f}, {hi:.4f}]"
-               for i, (v, lo, hi) in enumerate(zip(q, lower, upper)) if not lo <= v <= hi]
+               for i, (v, lo, hi) in enumerate(zip(q, lower, upper, strict=False)) if not lo <= v <= hi]
         if bad:
             raise MotionRefused("; ".join(bad))
 
@@ -207,7 +208,8 @@ class SafeRobot(Robot):
             linear = linear * (max_linear / norm)
         angular_z = float(np.clip(angular_z, -max_angular, max_angular))
         pose = self.backend.get_state().ee_pose
-        rotation = np.array(p.getMatrixFromQuaternion(pose.orientation)).reshape(3, 3) if frame == "tool" else np.eye(3)
+        rotation = (np.array(p.getMatrixFromQuaternion(pose.orientation)).reshape(3, 3) if frame == "tool"
+                    else np.eye(3))
         velocity = rotation @ linear  # base frame
         position = np.asarray(pose.position, float)
         lower, upper = np.asarray(limits.workspace.lower), np.asarray(limits.workspace.upper)

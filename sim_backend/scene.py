@@ -9,9 +9,10 @@ can mirror the scene.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Iterable, Protocol, Sequence, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pybullet as p
@@ -53,7 +54,8 @@ OBJECT_LIBRARY: dict[str, ObjectSpec] = {
     spec.name: spec
     for spec in [
         ObjectSpec("mug", "objects/mug.urdf", 0.6, mass=0.15, description="red mug with a handle"),
-        ObjectSpec("duck", "duck_vhacd.urdf", 0.7, rest_rpy=(math.pi / 2, 0.0, 0.0), description="yellow rubber duck"),
+        ObjectSpec("duck", "duck_vhacd.urdf", 0.7, rest_rpy=(math.pi / 2, 0.0, 0.0),
+                   description="yellow rubber duck"),
         ObjectSpec("lego", "lego/lego.urdf", 1.0, rgba=(0.1, 0.7, 0.75, 1.0),
                    description="teal 2x2 lego brick"),
         ObjectSpec("jenga", "jenga/jenga.urdf", 0.45, description="wooden jenga block, 6.8 x 2.3 x 1.4 cm"),
@@ -169,7 +171,7 @@ class SimulatedScene(Protocol):
     does; a real arm does not). Scene edits move objects, never the arm."""
 
     def list_objects(self) -> list[ObjectInfo]: ...
-    def fixtures(self) -> list["Fixture"]: ...
+    def fixtures(self) -> list[Fixture]: ...
     def get_object(self, name: str) -> ObjectInfo: ...
     def add_object(self, kind: str, name: str | None = None, position: Sequence[float] | None = None,
                    yaw: float = 0.0, scale: float | None = None) -> ObjectInfo: ...

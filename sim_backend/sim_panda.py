@@ -24,9 +24,10 @@ import math
 import queue
 import threading
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
-from typing import Callable, Sequence, TypeVar
+from typing import TypeVar
 
 import numpy as np
 import pybullet as p
@@ -132,10 +133,10 @@ class _Motion:
         self.result: MotionResult | None = None
         self.start_time = 0.0
 
-    def begin(self, sim: "SimPanda") -> None:
+    def begin(self, sim: SimPanda) -> None:
         self.start_time = sim._sim_time
 
-    def tick(self, sim: "SimPanda") -> MotionResult | None:
+    def tick(self, sim: SimPanda) -> MotionResult | None:
         """Command the motors for this step; return a result when the motion is over."""
         raise NotImplementedError
 
@@ -155,7 +156,7 @@ class _TrajectoryMotion(_Motion):
         self.settle_timeout = settle_timeout
         self.details = details or {}
 
-    def tick(self, sim: "SimPanda") -> MotionResult | None:
+    def tick(self, sim: SimPanda) -> MotionResult | None:
         t = sim._sim_time - self.start_time
         q_ref, qd_ref = self.trajectory.sample(t)
         sim._command_arm(q_ref, qd_ref)
@@ -176,7 +177,7 @@ class _VelocityMotion(_Motion):
 
     kind = "velocity"
 
-    def __init__(self, sim: "SimPanda") -> None:
+    def __init__(self, sim: SimPanda) -> None:
         super().__init__()
         self.target_twist = np.zeros(6)
         self.twist = np.zeros(6)
@@ -191,7 +192,7 @@ class _VelocityMotion(_Motion):
         self.target_twist = twist
         self.expires_at = expires_at
 
-    def tick(self, sim: "SimPanda") -> MotionResult | None:
+    def tick(self, sim: SimPanda) -> MotionResult | None:
         cfg = sim.config
         dt = cfg.time_step
         if sim._sim_time >= self.expires_at:
@@ -246,17 +247,18 @@ class _GripperMotion(_Motion):
         self.timeout = timeout
         self.still_steps = 0
 
-    def begin(self, sim: "SimPanda") -> None:
+    def begin(self, sim: SimPanda) -> None:
         super().begin(sim)
         positions, _ = sim._finger_states()
         self.from_position = float(np.mean(positions))
 
-    def tick(self, sim: "SimPanda") -> MotionResult | None:
+    def tick(self, sim: SimPanda) -> MotionResult | None:
         t = sim._sim_time - self.start_time
         # Each finger's target moves at the gripper speed toward half the target width.
         goal = self.width / 2
         step = self.speed * t
-        target = max(goal, self.from_position - step) if goal < self.from_position else min(goal, self.from_position + step)
+        target = (max(goal, self.from_position - step) if goal < self.from_position
+                  else min(goal, self.from_position + step))
         sim._command_fingers(target, self.force)
         positions, velocities = sim._finger_states()
         width = float(sum(positions))
@@ -350,7 +352,7 @@ class SimPanda(Robot):
         # Inertia from the collision shapes: the URDF's own inertia tensors make the wrist
         # joints ring for a second after an abrupt stop.
         self.robot_body = p.loadURDF(PANDA_URDF, useFixedBase=True, physicsClientId=c)
-        for j, v in zip(ARM_JOINTS, READY_POSE):
+        for j, v in zip(ARM_JOINTS, READY_POSE, strict=True):
             p.resetJointState(self.robot_body, j, float(v), physicsClientId=c)
         # Bullet keeps one velocity cap per multibody, not per joint: set it to the fastest
         # joint's limit; trajectories respect each joint's own limit.
@@ -643,7 +645,8 @@ class SimPanda(Robot):
                                            self.config.settle_timeout, {"kind": "joint"}),
                          stop_generation)
 
-    def plan_cartesian(self, pose: Pose, start_q: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def plan_cartesian(self, pose: Pose,
+                       start_q: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """IK waypoints (N x 7) along the straight line from the current pose to ``pose``, and
         the interpolation parameter of each. Refuses if any point is unreachable."""
         assert self._kin is not None
@@ -792,7 +795,8 @@ class SimPanda(Robot):
         w, h = width or spec.width, height or spec.height
 
         def snapshot():
-            joints = [s[0] for s in p.getJointStates(self.robot_body, range(11), physicsClientId=self._client)]
+            joints = [s[0]
+                      for s in p.getJointStates(self.robot_body, range(11), physicsClientId=self._client)]
             poses = {b.key: p.getBasePositionAndOrientation(b.key, physicsClientId=self._client)
                      for b in self.scene.visual_bodies()}
             return (self.scene.version, self.scene.visual_bodies(), joints, poses,
@@ -850,7 +854,8 @@ class SimPanda(Robot):
     def _check_joint_limits(self, q: np.ndarray) -> None:
         if not within_joint_limits(q):
             bad = [f"joint {i + 1} = {v:.3f} rad is outside [{lo:.4f}, {hi:.4f}]"
-                   for i, (v, lo, hi) in enumerate(zip(q, JOINT_LOWER, JOINT_UPPER)) if not lo <= v <= hi]
+                   for i, (v, lo, hi) in enumerate(zip(q, JOINT_LOWER, JOINT_UPPER, strict=False))
+                   if not lo <= v <= hi]
             raise MotionRefused("; ".join(bad))
 
     def _check_workspace(self, position, what: str) -> None:

@@ -99,7 +99,8 @@ def wait_until_training(client: httpx.Client, run_id: int, timeout: float = 120.
         if run["status"] == "running" and run["iteration"] > 0:
             return run
         if run["status"] not in ("queued", "running"):
-            raise SystemExit(f"cobot bench camera: training run {run_id} ended ({run['status']}): {run.get('error')}")
+            raise SystemExit(f"cobot bench camera: training run {run_id} ended ({run['status']}): "
+                             f"{run.get('error')}")
         time.sleep(0.2)
     raise SystemExit(f"cobot bench camera: training run {run_id} did not start training in {timeout:.0f} s")
 
@@ -116,7 +117,8 @@ def run(argv: list[str]) -> int:
     results: dict = {"machine": machine_description(), "command": "cobot bench camera " + " ".join(argv),
                      "camera_fps_setting": Settings().camera_fps}  # the server inherits this environment
     with tempfile.TemporaryDirectory(prefix="cobot-bench-camera-") as data_dir:
-        server = start_server(data_dir, {"COBOT_DATABASE_URL": "", "COBOT_AUTO_TRAIN": "0"}, "cobot bench camera")
+        server = start_server(data_dir, {"COBOT_DATABASE_URL": "", "COBOT_AUTO_TRAIN": "0"},
+                              "cobot bench camera")
         try:
             with httpx.Client(base_url=server.url, timeout=60) as client:
                 demo = client.post("/api/demonstrations", json={"name": "bench camera"}).json()

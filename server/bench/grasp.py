@@ -36,16 +36,16 @@ from tqdm import tqdm
 
 from server.bench.common import machine_description, write_json
 from server.controllers import DEFAULT_CONTROLLERS, GraspModel, default_registry
-from server.geometry import rotate_vector
 from server.db.database import Database
+from server.geometry import rotate_vector
 from server.services import demonstrations as store
+from server.services import training_runs as runs
 from server.services.learning import GraspModels
 from server.services.replay import ReplayEngine
 from server.services.replays import ReplayService
 from server.services.robot import RobotService
 from sim_backend.robot import Pose
 from sim_backend.sim_panda import SimPanda, SimPandaConfig, top_down_orientation
-from server.services import training_runs as runs
 
 DEFAULT_OBJECTS = ("mug", "duck", "teddy", "jenga", "blob_purple", "blob_mauve", "blob_green")
 DEMONSTRATED_AT = (0.5, 0.0)
@@ -73,7 +73,7 @@ class Workcell:
     replays: ReplayService
 
     @classmethod
-    def open(cls, data_dir: Path) -> "Workcell":
+    def open(cls, data_dir: Path) -> Workcell:
         robot = SimPanda(SimPandaConfig(realtime=False, lockstep=True, scene_preset="empty"))
         robot.connect()
         database = Database.open(f"sqlite:///{data_dir / 'bench.db'}")
@@ -139,7 +139,8 @@ class Workcell:
         status = runs.execute_run(self.database.url, run_id, worker_id="bench")
         with self.database.session() as session:
             run = runs.get_run(session, run_id)
-            return {"status": status, "wall_s": time.perf_counter() - started, "metrics": dict(run.metrics or {}),
+            return {"status": status, "wall_s": time.perf_counter() - started,
+                    "metrics": dict(run.metrics or {}),
                     "iterations": run.iteration}
 
     def replay(self, demonstration_id: int, controllers: dict[int, str] | None = None) -> list[dict]:
@@ -227,11 +228,13 @@ def run_trial(cell: Workcell, name: str, demonstration_id: int, pick_id: int, pl
     details = (pick or {}).get("details") or {}
     servo = details.get("servo") or {}
     return {"success": success, "wall_s": time.perf_counter() - started,
-            "pick_outcome": pick["outcome"] if pick else None, "pick_controller": pick["controller"] if pick else None,
+            "pick_outcome": pick["outcome"] if pick else None,
+            "pick_controller": pick["controller"] if pick else None,
             "held": pick.get("holding_object") if pick else None,
             "refused_places": details.get("refused_places", []), "clearance": details.get("clearance"),
-            "search_and_grasp_s": details.get("search_and_grasp_s"), "servo_iterations": servo.get("iterations"),
-            "servo_status": servo.get("status"), "error": next((r["error"] for r in results if r["error"]), None)}
+            "search_and_grasp_s": details.get("search_and_grasp_s"),
+            "servo_iterations": servo.get("iterations"), "servo_status": servo.get("status"),
+            "error": next((r["error"] for r in results if r["error"]), None)}
 
 
 VARIANTS = ("smart", "cartesian", "clutter")
@@ -241,7 +244,8 @@ def summarise(trials: list[dict]) -> dict:
     ok = [t for t in trials if t["success"]]
     times = [t["search_and_grasp_s"] for t in trials if t["search_and_grasp_s"] is not None]
     iterations = [t["servo_iterations"] for t in trials if t["servo_iterations"] is not None]
-    return {"trials": len(trials), "succeeded": len(ok), "success_rate": len(ok) / len(trials) if trials else 0.0,
+    return {"trials": len(trials), "succeeded": len(ok),
+            "success_rate": len(ok) / len(trials) if trials else 0.0,
             "mean_search_and_grasp_s": statistics.mean(times) if times else None,
             "mean_servo_iterations": statistics.mean(iterations) if iterations else None}
 
@@ -305,7 +309,8 @@ def run(argv: list[str]) -> int:
             bar.close()
         finally:
             cell.close()
-    results["average"] = {variant: statistics.mean(results["objects"][o][variant]["success_rate"] for o in objects)
+    results["average"] = {variant: statistics.mean(results["objects"][o][variant]["success_rate"]
+                                                   for o in objects)
                           for variant in variants}
     table = markdown_table(results, objects, variants)
     print(f"machine: {results['machine']}")
@@ -318,7 +323,8 @@ def run(argv: list[str]) -> int:
 
 def markdown_table(results: dict, objects: tuple[str, ...], variants: tuple[str, ...]) -> str:
     header = "| object | " + " | ".join(
-        f"{v}: success | {v}: search+grasp (sim s) | {v}: servo iterations" if v != "cartesian" else "cartesian: success"
+        f"{v}: success | {v}: search+grasp (sim s) | {v}: servo iterations"
+        if v != "cartesian" else "cartesian: success"
         for v in variants) + " |"
     rule = "|" + "---|" * (1 + sum(3 if v != "cartesian" else 1 for v in variants))
     lines = [header, rule]

@@ -30,7 +30,6 @@ import torch
 from tqdm import tqdm
 
 from server.bench.common import machine_description, write_json
-
 from workers import synthetic
 from workers.dataset import angle_label
 from workers.graspnet import best_grasp, heat_map, model_from_bytes, pixel_to_cell, prepare_for_inference
@@ -114,8 +113,9 @@ def run(argv: list[str]) -> int:
                   leave=False) as bar:
             result = train([frame], config.model_copy(update={"seed": i}),
                            on_progress=lambda it, loss: (bar.update(1), bar.set_postfix(loss=f"{loss:.4f}")),
-                           on_checkpoint=lambda c: checkpoints.append(
-                               (c.iteration, time.perf_counter() - started, c.state_dict)))
+                           # train() calls these before this iteration ends
+                           on_checkpoint=lambda c: checkpoints.append(  # noqa: B023 - see above
+                               (c.iteration, time.perf_counter() - started, c.state_dict)))  # noqa: B023
         entry = {"timings": result.timings, "metrics": result.metrics, "final_loss": result.loss_curve[-1]}
         if not args.frame:
             entry["placement_check"] = placement_check(result.state_dict)
@@ -153,7 +153,8 @@ def report(results: dict) -> None:
         t, m = r["timings"], r["metrics"]
         line = (f"  run {i}: {t['total_s']:.1f} s ({100 * t['data_share']:.0f}% generating samples), "
                 f"{t['samples_per_s']:.0f} samples/s; Q accuracy {100 * m['q_accuracy']:.1f}%, "
-                f"angle error {m['angle_error_rad']:.3f} rad ({m['angle_error_in_range_rad']:.3f} within +-45 deg)")
+                f"angle error {m['angle_error_rad']:.3f} rad "
+                f"({m['angle_error_in_range_rad']:.3f} within +-45 deg)")
         if "placement_check" in r:
             p = r["placement_check"]
             line += (f"; moved object: max {p['max_cell_error']:.2f} cells off, "

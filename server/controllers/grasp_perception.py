@@ -21,7 +21,8 @@ aligns on the mean of nine such readings, steadier than one (:func:`fine_turn`).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -93,7 +94,8 @@ def read_frame(model: GraspNet, rgb: np.ndarray, near: tuple[float, float] | Non
             search = np.where(inside, q_map, -np.inf)
     row, col = np.unravel_index(int(np.argmax(search)), q_map.shape)
     px, py = cell_to_pixel(*plateau_centre(q_map, row, col))
-    return Reading(px, py, float(q_map[row, col]), float(angle_map[row, col]), int(row), int(col)), q_map, angle_map
+    return (Reading(px, py, float(q_map[row, col]), float(angle_map[row, col]), int(row), int(col)),
+            q_map, angle_map)
 
 
 TURN_SEARCH_STEPS = 36
@@ -123,7 +125,7 @@ def turn_estimates(model: GraspNet, rgb: np.ndarray, x: float, y: float, betas: 
         out = model(windows)[:, :, 0, 0]
     phi = decode_angle(out[:, 1], out[:, 2])
     usable = (phi.abs() < PHI_LIMIT - 0.1) & (out[:, 0] >= min_quality)
-    return [wrap_angle(float(b - f)) for b, f, ok in zip(betas, phi, usable) if ok]
+    return [wrap_angle(float(b - f)) for b, f, ok in zip(betas, phi, usable, strict=True) if ok]
 
 
 def turn_candidates(model: GraspNet, rgb: np.ndarray, x: float, y: float, min_quality: float = 0.3,
@@ -206,7 +208,8 @@ def cluster_turns(estimates: Sequence[float], tolerance: float = 0.25) -> list[l
         else:
             clusters.append([estimate])
     # the first and last of the sorted estimates may belong together across +-pi
-    if len(clusters) > 1 and abs(wrap_angle(circular_mean(clusters[0]) - circular_mean(clusters[-1]))) < tolerance:
+    if (len(clusters) > 1
+            and abs(wrap_angle(circular_mean(clusters[0]) - circular_mean(clusters[-1]))) < tolerance):
         clusters[0] += clusters.pop()
     return sorted(clusters, key=len, reverse=True)
 

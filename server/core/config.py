@@ -71,7 +71,8 @@ class Settings(BaseSettings):
     ``COBOT_DEFAULT_CONTROLLERS='{"move": "cartesian", "pick": "cartesian", "place": "cartesian"}'``."""
     workspace_lower: tuple[float, float, float] = Workspace().lower
     """Lower corner (x, y, z metres, robot base frame) of the box the end effector must stay in,
-    for every motion (jog, replay, controllers, 3D view), e.g. ``COBOT_WORKSPACE_LOWER='[0.2, -0.5, 0.02]'``."""
+    for every motion (jog, replay, controllers, 3D view), e.g.
+    ``COBOT_WORKSPACE_LOWER='[0.2, -0.5, 0.02]'``."""
     workspace_upper: tuple[float, float, float] = Workspace().upper
     """Upper corner of that box."""
     speed_limit: float = Field(1.0, ge=MIN_SPEED, le=1.0)
@@ -103,7 +104,8 @@ class Settings(BaseSettings):
     def _every_action_has_a_controller(cls, value: dict[str, str]) -> dict[str, str]:
         actions = set(ACTIONS)
         if set(value) != actions:
-            raise ValueError(f"give a controller for exactly the actions {sorted(actions)}, got {sorted(value)}")
+            raise ValueError(f"give a controller for exactly the actions {sorted(actions)}, got "
+                             f"{sorted(value)}")
         return value
 
     @field_validator("cors_origins", "allowed_hosts", mode="before")
@@ -161,8 +163,8 @@ class Settings(BaseSettings):
         return value
 
     @model_validator(mode="after")
-    def _workspace_is_a_box(self) -> "Settings":
-        if not all(lo < hi for lo, hi in zip(self.workspace_lower, self.workspace_upper)):
+    def _workspace_is_a_box(self) -> Settings:
+        if not all(lo < hi for lo, hi in zip(self.workspace_lower, self.workspace_upper, strict=True)):
             raise ValueError(f"COBOT_WORKSPACE_LOWER {list(self.workspace_lower)} must be below "
                              f"COBOT_WORKSPACE_UPPER {list(self.workspace_upper)} on every axis")
         return self
@@ -176,7 +178,7 @@ class Settings(BaseSettings):
         return SafetyLimits(workspace=self.workspace, speed_limit=self.speed_limit)
 
     @model_validator(mode="after")
-    def _default_database_url(self) -> "Settings":
+    def _default_database_url(self) -> Settings:
         if self.database_url is None:
             self.database_url = f"sqlite:///{self.data_dir / 'cobot.db'}"
         return self

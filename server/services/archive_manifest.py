@@ -77,7 +77,7 @@ def _inside_workspace(value: list[float]) -> list[float]:
 def _within_joint_limits(value: list[float]) -> list[float]:
     problems = [
         f"joint {i + 1} = {q:.4f} rad is outside [{lo:.4f}, {hi:.4f}]"
-        for i, (q, lo, hi) in enumerate(zip(value, JOINT_LOWER, JOINT_UPPER))
+        for i, (q, lo, hi) in enumerate(zip(value, JOINT_LOWER, JOINT_UPPER, strict=False))
         if not lo - JOINT_TOLERANCE <= q <= hi + JOINT_TOLERANCE
     ]
     if problems:
@@ -87,7 +87,8 @@ def _within_joint_limits(value: list[float]) -> list[float]:
 
 Sha256 = Annotated[str, StringConstraints(pattern=SHA256_PATTERN)]
 Position = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3), AfterValidator(_inside_workspace)]
-Orientation = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4), AfterValidator(_unit_quaternion)]
+Orientation = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4),
+                        AfterValidator(_unit_quaternion)]
 Joints = Annotated[list[FiniteFloat], Field(min_length=7, max_length=7), AfterValidator(_within_joint_limits)]
 Timestamp = Annotated[datetime, AfterValidator(as_utc)]
 
@@ -103,7 +104,7 @@ class FrameEntry(ManifestModel):
     height: int = Field(ge=1)
 
     @model_validator(mode="after")
-    def _sane_size(self) -> "FrameEntry":
+    def _sane_size(self) -> FrameEntry:
         if self.width * self.height > MAX_FRAME_PIXELS:
             raise ValueError(f"a frame of {self.width}x{self.height} pixels is larger than 1920x1080")
         return self

@@ -16,9 +16,10 @@ of the statement.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 from sqlalchemy import delete, func, select, update
@@ -26,7 +27,7 @@ from sqlalchemy.orm import Session, selectinload
 
 from server.core.vocabulary import ACTIONS, CONTROLLER_ACTIONS, CONTROLLER_NAMES, controller_runs
 from server.db.models import Demonstration, Example, Step, utcnow
-from server.errors import MAX_ID, InvalidRequest, NotFound, check_id
+from server.errors import InvalidRequest, NotFound, check_id
 from server.geometry import QUATERNION_TOLERANCE
 from server.services import frames
 from sim_backend.kinematics import JOINT_LOWER, JOINT_UPPER, Workspace
@@ -59,7 +60,7 @@ class Snapshot:
     height: int = 0
 
     @classmethod
-    def of(cls, state: RobotState, rgb: np.ndarray | None) -> "Snapshot":
+    def of(cls, state: RobotState, rgb: np.ndarray | None) -> Snapshot:
         """A snapshot of ``state`` with the camera image ``rgb`` PNG-encoded (done here, before any
         transaction starts, so that the database is not locked while it is encoded)."""
         png = frames.encode_png(rgb) if rgb is not None else None
@@ -170,7 +171,8 @@ def check_controller(controller: str | None, action: str) -> str | None:
                              f"{', '.join(CONTROLLER_NAMES)} (or null for the action's default)")
     if not controller_runs(controller, action):
         raise InvalidRequest(f"controller {controller!r} only runs "
-                             f"{' and '.join(CONTROLLER_ACTIONS[controller])} steps; this step is a {action!r} step")
+                             f"{' and '.join(CONTROLLER_ACTIONS[controller])} steps; "
+                             f"this step is a {action!r} step")
     return controller
 
 
@@ -195,7 +197,8 @@ def check_orientation(orientation: Sequence[float]) -> list[float]:
 def check_joints(joint_positions: Sequence[float]) -> list[float]:
     values = _finite(joint_positions, "joint_positions", 7)
     bad = [f"joint {i + 1} = {v:.4f} rad is outside [{lo:.4f}, {hi:.4f}]"
-           for i, (v, lo, hi) in enumerate(zip(values, JOINT_LOWER, JOINT_UPPER)) if not lo <= v <= hi]
+           for i, (v, lo, hi) in enumerate(zip(values, JOINT_LOWER, JOINT_UPPER, strict=True))
+           if not lo <= v <= hi]
     if bad:
         raise InvalidRequest("joint_positions beyond the joint limits: " + "; ".join(bad))
     return values

@@ -12,9 +12,9 @@ import functools
 import io
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pybullet_data
@@ -134,9 +134,10 @@ class PandaModel:
                 known.add(joint.child)
                 pending.remove(joint)
 
-    def link_poses(self, joint_positions: Sequence[float], gripper_width: float = 0.0) -> dict[str, np.ndarray]:
+    def link_poses(self, joint_positions: Sequence[float],
+                   gripper_width: float = 0.0) -> dict[str, np.ndarray]:
         """Every link's pose for the 7 arm joint angles (radians) and the gripper width (metres)."""
-        values = dict(zip(ARM_JOINT_NAMES, map(float, joint_positions)))
+        values = dict(zip(ARM_JOINT_NAMES, map(float, joint_positions), strict=False))
         for name in FINGER_JOINT_NAMES:
             values[name] = max(0.0, float(gripper_width)) / 2.0
         poses = {self.root: np.eye(4)}
@@ -160,7 +161,7 @@ def panda_model() -> PandaModel:
     return PandaModel()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def mesh_glb(path: Path) -> bytes:
     """The mesh file (OBJ with its materials) as binary glTF, read once per process. Meshes
     without a material of their own (the base and the wrist) are drawn Franka white."""

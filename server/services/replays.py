@@ -17,7 +17,7 @@ import logging
 import os
 import socket
 import uuid
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 
 from sqlalchemy import func, select, update
 
@@ -25,7 +25,8 @@ from server.controllers import StepTarget
 from server.db.database import Database
 from server.db.models import REPLAY_ACTIVE_STATUSES, Demonstration, ReplayRun, Step, as_utc
 from server.errors import Conflict, InvalidRequest, NotFound, check_id
-from server.services.replay import ReplayEngine, ReplayPlan, ReplayRun as RunState
+from server.services.replay import ReplayEngine, ReplayPlan
+from server.services.replay import ReplayRun as RunState
 from server.services.training_runs import database_now
 
 log = logging.getLogger(__name__)
@@ -130,7 +131,7 @@ class ReplayService:
             with self.database.transaction() as session:
                 refused = session.get(ReplayRun, run_id)
                 refused.status, refused.error = "refused", str(exc)
-                refused.finished_at = datetime.now(timezone.utc)
+                refused.finished_at = datetime.now(UTC)
             raise
         return self.get(run_id)
 
@@ -162,7 +163,7 @@ class ReplayService:
             row.current_index = run.current_index
             row.error = run.error
             if run.finished_at is not None:
-                row.finished_at = datetime.fromtimestamp(run.finished_at, timezone.utc)
+                row.finished_at = datetime.fromtimestamp(run.finished_at, UTC)
 
     # -- servers that died ----------------------------------------------------------------
     def heartbeat(self) -> None:
@@ -216,7 +217,8 @@ class ReplayService:
                 raise NotFound(f"replay {run_id} does not exist")
             return row
 
-    def list(self, demonstration_id: int | None = None, offset: int = 0, limit: int = 50) -> tuple[list[ReplayRun], int]:
+    def list(self, demonstration_id: int | None = None, offset: int = 0,
+             limit: int = 50) -> tuple[list[ReplayRun], int]:
         with self.database.read_session() as session:
             query = select(ReplayRun)
             count = select(func.count(ReplayRun.id))

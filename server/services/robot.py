@@ -12,9 +12,9 @@ import itertools
 import logging
 import threading
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -297,7 +297,10 @@ class RobotService:
 
     def gripper(self, action: str, width: float | None = None, wait: bool = True) -> MotionRecord:
         if action == "open":
-            run: Callable[[], GripperResult] = lambda: self.robot.open_gripper(width)
+            def open_gripper() -> GripperResult:
+                return self.robot.open_gripper(width)
+
+            run: Callable[[], GripperResult] = open_gripper
         elif action == "close":
             if width is not None:
                 raise MotionRefused("width is only used when opening the gripper")

@@ -20,8 +20,9 @@ Usage::
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -68,7 +69,8 @@ def get_kind(name: str) -> RunKind:
     try:
         return _KINDS[name]
     except KeyError:
-        raise InvalidRequest(f"unknown training kind {name!r}: use one of {', '.join(sorted(_KINDS))}") from None
+        raise InvalidRequest(f"unknown training kind {name!r}: "
+                             f"use one of {', '.join(sorted(_KINDS))}") from None
 
 
 def kind_names() -> list[str]:

@@ -100,7 +100,8 @@ class RunReaper:
         except Exception as exc:
             if database_unavailable(exc):
                 self._stale_grace_until = math.inf
-                raise ServiceUnavailable(f"the database is unavailable ({type(exc.orig or exc).__name__})") from exc
+                raise ServiceUnavailable(
+                    f"the database is unavailable ({type(exc.orig or exc).__name__})") from exc
             raise
         finally:
             database.dispose()
@@ -136,7 +137,8 @@ def train_in_child_process(database_url: str, run_id: int, worker_id: str, stale
         return "database unavailable"
     job = json.dumps({"database_url": database_url, "run_id": run_id, "worker_id": worker_id,
                       "stale_after_s": stale_after_s, "nice": nice, "parent_pid": os.getpid()})
-    child = subprocess.Popen([sys.executable, "-m", "server.services.training_process"], stdin=subprocess.PIPE)
+    child = subprocess.Popen([sys.executable, "-m", "server.services.training_process"],
+                             stdin=subprocess.PIPE)
     try:
         child.stdin.write(job.encode())
         child.stdin.close()

@@ -37,12 +37,11 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from datetime import datetime, timedelta
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from pydantic import BaseModel
-
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
@@ -78,7 +77,8 @@ def database_now(session: Session) -> datetime:
 Config = BaseModel | Mapping[str, Any] | None
 
 
-def create_run(session: Session, step_id: int, config: Config = None, kind: str = DEFAULT_KIND) -> TrainingRun:
+def create_run(session: Session, step_id: int, config: Config = None,
+               kind: str = DEFAULT_KIND) -> TrainingRun:
     """Queue a training run of ``kind`` for a step (committed when this returns). Raises
     :class:`NotFound`, :class:`InvalidRequest` (the step cannot be trained so, an unknown kind),
     :class:`Conflict` if the step has an active run of that kind, and ``pydantic.ValidationError``
@@ -123,7 +123,8 @@ def _insert_run(session: Session, step_id: int, config: Config, kind: RunKind,
             session.execute(update(TrainingRun).where(
                 TrainingRun.id.in_(active), TrainingRun.status.in_(ACTIVE_RUN_STATUSES))
                 .values(status="cancelled", finished_at=now))
-        run = TrainingRun(step_id=step_id, kind=kind.name, status="queued", config=config.model_dump(mode="json"),
+        run = TrainingRun(step_id=step_id, kind=kind.name, status="queued",
+                          config=config.model_dump(mode="json"),
                           iteration=0, total_iterations=config.iterations, loss_curve=[], created_at=now)
         session.add(run)
         session.flush()
@@ -256,8 +257,9 @@ def claim_run(session: Session, run_id: int, worker_id: str, stale_after_s: floa
         now = database_now(session)
         result = session.execute(update(TrainingRun).where(
             TrainingRun.id == run_id,
-            (TrainingRun.status == "queued") | ((TrainingRun.status == "running")
-                                                & (TrainingRun.heartbeat_at < now - timedelta(seconds=stale_after_s))))
+            (TrainingRun.status == "queued")
+            | ((TrainingRun.status == "running")
+               & (TrainingRun.heartbeat_at < now - timedelta(seconds=stale_after_s))))
             .values(status="running", worker_id=worker_id, heartbeat_at=now, error=None,
                     started_at=func.coalesce(TrainingRun.started_at, now)))
     return result.rowcount == 1
@@ -278,7 +280,7 @@ class _Reporter:
         self._lock = threading.Lock()  # one write at a time from this worker
         self._thread = threading.Thread(target=self._run, name=f"training-run-{run_id}", daemon=True)
 
-    def __enter__(self) -> "_Reporter":
+    def __enter__(self) -> _Reporter:
         self._thread.start()
         return self
 
@@ -374,7 +376,8 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
         except Exception as exc:  # noqa: BLE001 - the run records why it failed
             if database_unavailable(exc):  # not the run's fault: it goes stale and is re-queued
                 log.warning("training run %d: the database became unavailable while loading its "
-                            "data (%s); the run is re-queued once it is back", run_id, type(exc.orig).__name__)
+                            "data (%s); the run is re-queued once it is back", run_id,
+                            type(exc.orig).__name__)
                 return "stopped"
             return _fail(sessions, run_id, worker_id, exc)
 
@@ -389,7 +392,8 @@ def execute_run(database_url: str, run_id: int, worker_id: str, stale_after_s: f
 
             def on_checkpoint(checkpoint: Checkpoint) -> None:
                 try:
-                    reporter.write(checkpoint=checkpoint.state_dict, optimizer_state=checkpoint.optimizer_state,
+                    reporter.write(checkpoint=checkpoint.state_dict,
+                                   optimizer_state=checkpoint.optimizer_state,
                                    checkpoint_iteration=checkpoint.iteration, **reporter.progress())
                 except Exception as exc:
                     if not database_unavailable(exc):

@@ -46,8 +46,8 @@ JSON_LIKE = st.recursive(
     max_leaves=20)
 """What a JSON body can carry (NaN and infinity too: Python's json parses them)."""
 
-SCHEMA_MODULES = (archive, camera, common, controllers, demonstrations, health, learning, replays, robot, scene,
-                  training, viewer)
+SCHEMA_MODULES = (archive, camera, common, controllers, demonstrations, health, learning, replays, robot,
+                  scene, training, viewer)
 REQUEST_MODELS = sorted(
     {model for module in SCHEMA_MODULES for model in vars(module).values()
      if isinstance(model, type) and issubclass(model, BaseModel) and model.__module__ == module.__name__
@@ -112,7 +112,8 @@ def test_any_nonzero_quaternion_is_a_rotation_that_roll_pitch_yaw_reproduces(q):
     # Within 1e-5, except within ~1e-3 rad of gimbal lock (pitch at +-90 degrees), where roll and
     # yaw blur into each other and the split between them is good to about cos(pitch).
     near_lock = abs(math.cos(pitch)) < 1e-3
-    assert np.allclose(rotation_matrix(rebuilt), m, atol=1e-5 + (2 * abs(math.cos(pitch)) if near_lock else 0.0))
+    assert np.allclose(rotation_matrix(rebuilt), m,
+                       atol=1e-5 + (2 * abs(math.cos(pitch)) if near_lock else 0.0))
 
 
 # -- request bodies ------------------------------------------------------------------------------

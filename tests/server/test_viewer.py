@@ -133,7 +133,7 @@ def test_each_step_of_the_open_demonstration_is_a_labelled_frame(viewer_app, vie
 
     steps = wait_for(shown, 10, "three step frames")
     assert [s["label"] for s in steps] == ["1 move", "2 pick", "3 place"]
-    for frame, step in zip(steps, recorded):
+    for frame, step in zip(steps, recorded, strict=True):
         np.testing.assert_allclose(frame["position"], step["ee_position"], atol=1e-9)
         np.testing.assert_allclose(frame["wxyz"], [step["ee_orientation"][3], *step["ee_orientation"][:3]],
                                    atol=1e-9)
@@ -159,7 +159,8 @@ def test_the_path_of_the_last_replay_is_drawn(viewer_app, viewer):
     demo = client.post("/api/demonstrations", json={"name": "viewer replay"}).json()
     for position in ([0.45, 0.15, 0.35], [0.55, -0.12, 0.3]):
         assert client.post("/api/robot/move/pose", json={"position": position}).status_code == 200
-        assert client.post(f"/api/demonstrations/{demo['id']}/steps", json={"action": "move"}).status_code == 201
+        assert client.post(f"/api/demonstrations/{demo['id']}/steps",
+                           json={"action": "move"}).status_code == 201
     steps = client.get(f"/api/demonstrations/{demo['id']}").json()["steps"]
     first, last = (np.array(steps[i]["ee_position"]) for i in (0, -1))
     assert client.post("/api/robot/home").status_code == 200
@@ -231,7 +232,8 @@ def test_a_long_drag_sends_only_the_newest_position_while_the_robot_moves(viewer
                   "position": position.tolist(), "wxyz": [w, x, y, z]})
         send({"type": "TransformControlsDragEndMessage", "name": GIZMO, "owner": ""})
         wait_for(lambda: np.linalg.norm(ee(client) - positions[-1]) < 2 * MM
-                 and not client.get("/api/robot/state").json()["moving"], 20, "the robot at the last position")
+                 and not client.get("/api/robot/state").json()["moving"],
+                 20, "the robot at the last position")
     motions = app.state.robot_service.last_motion.motion_id - before
     assert 1 <= motions < len(positions) / 2, motions
 

@@ -24,7 +24,7 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     for key, axis, sign in (("ArrowUp", 0, 1), ("a", 1, 1), ("r", 2, 1), ("f", 2, -1)):
         before = lab.ee_position()
         page.keyboard.press(key)
-        wait_until(lambda: sign * (lab.ee_position()[axis] - before[axis]) > 0.015,
+        wait_until(lambda: sign * (lab.ee_position()[axis] - before[axis]) > 0.015,  # noqa: B023 - polled now
                    what=f"the jog of {key}")
         wait_until(lambda: not api.get("/api/robot/state").json()["moving"], what="the jog to end")
     yaw_before = api.get("/api/robot/state").json()["ee_pose"]["rpy"][2]
@@ -53,7 +53,8 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     thumbnails = steps.locator("img.thumb")
     expect(thumbnails).to_have_count(4)
     wait_until(lambda: page.evaluate(
-        "() => [...document.querySelectorAll('#steps img.thumb')].every(i => i.complete && i.naturalWidth > 0)"),
+        "() => [...document.querySelectorAll('#steps img.thumb')]"
+        ".every(i => i.complete && i.naturalWidth > 0)"),
         what="the thumbnails to load")
     page.screenshot(path=screenshots / "02-recorded.png")
 
@@ -81,7 +82,7 @@ def test_help_overlay_lists_every_shortcut_and_buttons_show_theirs(page, screens
     expect(overlay).to_be_visible()
     rows = overlay.locator("tbody tr")
     expect(rows).to_have_count(len(shortcuts))
-    for shortcut, row in zip(shortcuts, rows.all()):
+    for shortcut, row in zip(shortcuts, rows.all(), strict=True):
         assert row.get_attribute("data-shortcut") == shortcut["action"]
         expect(row).to_contain_text(shortcut["label"])
         assert row.locator("kbd").count() == len(shortcut["keys"])
@@ -92,7 +93,8 @@ def test_help_overlay_lists_every_shortcut_and_buttons_show_theirs(page, screens
     actions = {s["action"] for s in shortcuts}
     for button in page.locator("button[data-action]").all():
         if button.get_attribute("data-action") in actions:
-            assert re.search(r"\(.+\)$", button.get_attribute("title") or ""), button.get_attribute("data-action")
+            assert re.search(r"\(.+\)$", button.get_attribute("title") or ""), \
+                button.get_attribute("data-action")
     expect(page.locator("button[data-action=record-pick]")).to_have_attribute("title", re.compile(r"\(P\)"))
     expect(page.locator("button[data-action=estop]")).to_have_attribute("title", re.compile("Escape"))
 
@@ -119,7 +121,8 @@ def test_buttons_record_edit_and_delete(page, api, lab):
     expect(step).to_have_count(1)
     select = step.locator("select.controller")
     select.select_option("cartesian")
-    wait_until(lambda: api.get(f"/api/demonstrations/{demo_id}").json()["steps"][0]["controller"] == "cartesian",
+    wait_until(lambda: api.get(f"/api/demonstrations/{demo_id}").json()["steps"][0]["controller"]
+               == "cartesian",
                what="the controller change")
     select.select_option("smart_grasp")  # grasps, so refused on a move step: the page says so
     expect(page.locator("#messages .message.error").first).to_contain_text("only runs pick steps")

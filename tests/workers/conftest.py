@@ -44,7 +44,7 @@ class RedisServer:
         self.process: subprocess.Popen | None = None
         self._log = open(directory / "redis.log", "ab")
 
-    def start(self, timeout: float = 20.0) -> "RedisServer":
+    def start(self, timeout: float = 20.0) -> RedisServer:
         import redis
 
         self.process = subprocess.Popen(
@@ -57,9 +57,9 @@ class RedisServer:
             try:
                 client.ping()
                 return self
-            except redis.RedisError:
+            except redis.RedisError as exc:
                 if self.process.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError(f"redis-server did not start:\n{self.log()[-2000:]}")
+                    raise RuntimeError(f"redis-server did not start:\n{self.log()[-2000:]}") from exc
                 time.sleep(0.05)
             finally:
                 client.close()
@@ -92,7 +92,8 @@ def _postgres_bin() -> Path | None:
     initdb = shutil.which("initdb")
     candidates = [Path(initdb).resolve().parent] if initdb else []
     candidates += sorted(Path("/usr/lib/postgresql").glob("*/bin"), reverse=True)
-    return next((c for c in candidates if all((c / b).exists() for b in ("initdb", "pg_ctl", "postgres"))), None)
+    return next((c for c in candidates if all((c / b).exists() for b in ("initdb", "pg_ctl", "postgres"))),
+                None)
 
 
 class PostgresServer:
@@ -113,7 +114,7 @@ class PostgresServer:
             raise RuntimeError(f"{' '.join(command)} failed ({result.returncode}):\n{result.stdout}"
                                f"\n{result.stderr}\n{self.log()[-2000:]}")
 
-    def init(self) -> "PostgresServer":
+    def init(self) -> PostgresServer:
         self._run(str(self.bindir / "initdb"), "-D", str(self.data), "-A", "trust", "-U", "postgres",
                   "-E", "UTF8", "--no-sync")
         with open(self.data / "postgresql.conf", "a") as conf:
@@ -129,7 +130,8 @@ class PostgresServer:
         return self
 
     def _pg_ctl(self, *args: str) -> None:
-        self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l", str(self.directory / "postgres.log"),
+        self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l",
+                  str(self.directory / "postgres.log"),
                   "-w", "-t", "60", *args)
 
     def start(self, timeout: float = 30.0) -> None:

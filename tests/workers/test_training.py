@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from workers import synthetic
-from workers.graspnet import model_from_bytes, model_to_bytes, GraspNet
+from workers.graspnet import GraspNet, model_from_bytes, model_to_bytes
 from workers.training import Checkpoint, TrainingConfig, train
 
 # Short runs: small batches, a small held-out set.
@@ -103,7 +103,7 @@ def test_resuming_from_a_checkpoint_continues_the_run_where_it_was(hover):
     # same batches, same optimizer state: the same run as without the interruption
     np.testing.assert_allclose(resumed.loss_curve, whole.loss_curve, rtol=1e-4)
     a, b = model_from_bytes(resumed.state_dict), model_from_bytes(whole.state_dict)
-    for p, q in zip(a.parameters(), b.parameters()):
+    for p, q in zip(a.parameters(), b.parameters(), strict=True):
         torch.testing.assert_close(p, q, atol=1e-5, rtol=1e-4)
 
 
@@ -181,6 +181,7 @@ def test_denormals_are_flushed_while_training_only(hover):
     frame, _ = hover
     tiny = torch.tensor([1e-39])
     seen = []
-    train([frame], TrainingConfig(iterations=2, **SHORT), on_progress=lambda it, loss: seen.append(float(tiny * 1.0)))
+    train([frame], TrainingConfig(iterations=2, **SHORT),
+          on_progress=lambda it, loss: seen.append(float(tiny * 1.0)))
     assert seen == [0.0, 0.0]
     assert float(tiny * 1.0) > 0

@@ -6,7 +6,14 @@ from typing import Annotated
 
 from pydantic import BaseModel, Field, FiniteFloat, field_validator, model_validator
 
-from server.api.schemas.common import ObjectName, Quaternion, Range, RequestModel, check_range, unit_quaternion
+from server.api.schemas.common import (
+    ObjectName,
+    Quaternion,
+    Range,
+    RequestModel,
+    check_range,
+    unit_quaternion,
+)
 from sim_backend.scene import Fixture, ObjectInfo, ObjectSpec
 
 
