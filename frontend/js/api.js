@@ -2,6 +2,14 @@
 // throws an ApiError carrying the server's {"detail": "..."} message. A 401 asks for the API
 // token (auth.js) and retries with the one the operator gives (until they cancel).
 import { authHeaders, requestToken, token } from "./auth.js";
+import { emit, store } from "./store.js";
+
+// Whether the server answered the last request ("reachable" is published when that changes).
+function reached(yes) {
+  if (store.reachable === yes) return;
+  store.reachable = yes;
+  emit("reachable", yes);
+}
 
 export class ApiError extends Error {
   constructor(status, detail, path) {
@@ -35,9 +43,11 @@ export async function request(method, path, { json, body, contentType, as = "jso
     let response;
     try {
       response = await fetch(path, { method, body, headers: authHeaders(headers) });
-    } catch (error) {
-      throw new ApiError(0, `the server cannot be reached (${error.message})`, path);
+    } catch {
+      reached(false);
+      throw new ApiError(0, "the server cannot be reached (is it running, and is the network up?)", path);
     }
+    reached(true);
     if (!response.ok) {
       const detail = await detailOf(response);
       if (response.status === 401 && await requestToken(sent, detail)) continue; // with the new token

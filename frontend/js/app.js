@@ -19,6 +19,14 @@ function toggleHelp() {
   $("#help").hidden = !$("#help").hidden;
 }
 
+// The sticky header's height, for what sticks under it (the record and replay bar).
+function trackTopHeight() {
+  const top = $("#top");
+  const set = () => document.documentElement.style.setProperty("--top-height", `${top.offsetHeight}px`);
+  new ResizeObserver(set).observe(top);
+  set();
+}
+
 function start() {
   installTokenDialog();
   onTokenChange(() => emit("token")); // each panel reloads what it could not load
@@ -37,7 +45,7 @@ function start() {
   });
   renderHelp($("#help-table tbody"));
   addTooltips();
-  installShortcuts((action) => run(action)); // step actions then take the selected step
+  installShortcuts((action, ...args) => run(action, ...args)); // step actions then take the selected step
   connectEvents({
     onMessage: ({ type, data }) => emit(type, data),
     onStatus: (live, retryIn) => {
@@ -46,6 +54,7 @@ function start() {
     },
   });
   loadRobot();
+  trackTopHeight();
   document.body.dataset.ready = "true";
 }
 

@@ -3,10 +3,18 @@
 // retries. fetch sends it as "Authorization: Bearer"; URLs a browser loads by itself (the events
 // WebSocket, <img> sources) carry it as ?access_token=.
 
+import { emit } from "./store.js";
+
 const STORAGE_KEY = "cobot.apiToken";
 const listeners = [];
 let pending = null; // the dialog's answer while it is open
 let declined = false; // the operator cancelled: no dialog again until they ask for one
+
+// Whether the page waits for a token (the dialog is open, or the operator cancelled it): the
+// e-stop says so, and what polls in the background waits instead of asking again and again.
+export function tokenNeeded() {
+  return Boolean(pending) || declined;
+}
 
 export function token() {
   return sessionStorage.getItem(STORAGE_KEY);
@@ -43,6 +51,7 @@ export async function requestToken(sent, reason) {
 // Opens the dialog (the header's "API token" button does, too, even after a cancel).
 export function askForToken(reason = "", { fromButton = false } = {}) {
   if (pending) return pending;
+  const wasDeclined = declined;
   declined = false;
   const dialog = document.querySelector("#token-dialog");
   const input = document.querySelector("#token-input");
@@ -56,15 +65,18 @@ export function askForToken(reason = "", { fromButton = false } = {}) {
       if (dialog.returnValue !== "ok" || !given) {
         declined = true;
         resolve(false);
+        emit("auth", { needed: true });
         return;
       }
       sessionStorage.setItem(STORAGE_KEY, given);
       resolve(true);
-      if (fromButton) for (const listener of listeners) listener();
+      emit("auth", { needed: false });
+      if (fromButton || wasDeclined) for (const listener of listeners) listener();
     }, { once: true });
   });
   dialog.returnValue = "";
   dialog.showModal();
+  emit("auth", { needed: true });
   input.focus();
   return pending;
 }

@@ -1,22 +1,27 @@
 // The live wrist camera: the MJPEG stream (/api/camera/stream) read with fetch, so that the page
 // counts the frames it shows (the fps badge) and sends the API token as a header; and the heat
-// map of the selected pick step's model over it, refreshed twice a second while it is on.
+// map of the selected pick step's model over it, refreshed twice a second while it is on (once
+// the step's training has a checkpoint to map with: the training status is asked first).
 import { register } from "./actions.js";
-import { getBlob, request } from "./api.js";
+import { get, getBlob, request } from "./api.js";
+import { tokenNeeded } from "./auth.js";
 import { $, fmt, showBlob } from "./dom.js";
 import { on, selectedStep, stepName } from "./store.js";
 
 const RECONNECT_MS = 2000;
 const FPS_WINDOW_MS = 2000; // the fps shown is over the frames of the last 2 s
 const HEATMAP_MS = 500; // heat-map refresh while it is on
-const HEATMAP_RETRY_MS = 2000; // ... and while it cannot be had (no model yet, no pick step)
+const HEATMAP_RETRY_MS = 2000; // ... and while it cannot be had (no pick step)
+const HEATMAP_WAIT_MS = 2000; // how often the training is asked for its first checkpoint
 
 const HEADER_END = [13, 10, 13, 10]; // \r\n\r\n
 const latin1 = new TextDecoder("latin1");
 
 // -- the stream -------------------------------------------------------------------------------
 
-const shownAt = []; // when each frame of the last FPS_WINDOW_MS was shown
+const shownAt = []; // when each frame of the last FPS_WINDOW_MS was put on screen
+let streamingSince = null; // when the current stream showed its first frame
+let waiting = null; // the newest frame not yet on screen (frames that come in a burst replace it)
 
 function indexOf(bytes, pattern, from = 0) {
   outer: for (let i = from; i <= bytes.length - pattern.length; i++) {
@@ -44,17 +49,30 @@ function concat(a, b) {
   return out;
 }
 
+// Frames go on screen at the next paint: of frames that arrive together only the newest is
+// shown, and only frames shown are counted.
 function showFrame(img, jpeg) {
-  showBlob(img, new Blob([jpeg], { type: "image/jpeg" }));
-  const now = performance.now();
-  shownAt.push(now);
-  while (shownAt.length && shownAt[0] < now - FPS_WINDOW_MS) shownAt.shift();
+  const pending = waiting;
+  waiting = jpeg;
+  if (pending) return; // a paint is already asked for
+  requestAnimationFrame(() => {
+    const frame = waiting;
+    waiting = null;
+    showBlob(img, new Blob([frame], { type: "image/jpeg" }));
+    const now = performance.now();
+    streamingSince ??= now;
+    shownAt.push(now);
+    while (shownAt.length && shownAt[0] < now - FPS_WINDOW_MS) shownAt.shift();
+  });
 }
 
+// Frames shown over the last FPS_WINDOW_MS (or since the stream began, if that is shorter),
+// not over the span between the first and last of them: a burst cannot inflate it.
 function renderFps() {
   const now = performance.now();
   while (shownAt.length && shownAt[0] < now - FPS_WINDOW_MS) shownAt.shift();
-  const fps = shownAt.length > 1 ? (shownAt.length - 1) / ((shownAt.at(-1) - shownAt[0]) / 1000) : 0;
+  const span = streamingSince == null ? 0 : Math.min(FPS_WINDOW_MS, now - streamingSince);
+  const fps = span >= 500 ? shownAt.length / (span / 1000) : 0;
   const badge = $("#camera-fps");
   badge.dataset.fps = fmt(fps, 2);
   badge.textContent = `${fmt(fps, 1)} fps`;
@@ -79,9 +97,13 @@ async function stream(img) {
 // or fails is tried again shortly.
 async function keepStreaming(img) {
   for (;;) {
-    try {
-      await stream(img);
-    } catch { /* the live badge already says the server is away */ }
+    if (!tokenNeeded()) {
+      try {
+        await stream(img);
+      } catch { /* the live badge already says the server is away */ }
+    }
+    streamingSince = null;
+    shownAt.length = 0;
     await new Promise((resolve) => setTimeout(resolve, RECONNECT_MS));
   }
 }
@@ -89,6 +111,7 @@ async function keepStreaming(img) {
 // -- the heat map -----------------------------------------------------------------------------
 
 let heatmapOn = false;
+const checkpointOf = { step: null, iteration: null }; // the selected step's latest checkpoint, as last asked
 let heatmapLoop = 0; // the number of the refresh loop that runs: starting another ends it
 
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
@@ -122,6 +145,22 @@ async function refreshHeatmap(current) {
     note.textContent = "Select a pick step to see its heat map.";
     return HEATMAP_RETRY_MS;
   }
+  if (tokenNeeded()) return HEATMAP_RETRY_MS;
+  if (checkpointOf.step !== step.id || checkpointOf.iteration == null) {
+    // No model to map with until the step's training has stored a checkpoint: ask for that
+    // (cheap) rather than for a heat map the server would refuse.
+    const run = (await get(`/api/training-runs?step_id=${step.id}&limit=1`).catch(() => null))?.items?.[0];
+    if (!current()) return 0;
+    checkpointOf.step = step.id;
+    checkpointOf.iteration = run?.checkpoint_iteration ?? null;
+    if (checkpointOf.iteration == null) {
+      overlay.hidden = true;
+      note.textContent = !run || ["failed", "cancelled"].includes(run.status)
+        ? `No heat map: ${stepName(step)} has no trained weights yet (press T to train it).`
+        : `No heat map yet: ${stepName(step)} is training; it shows with the first checkpoint.`;
+      return HEATMAP_WAIT_MS;
+    }
+  }
   try {
     const { blob, headers } = await getBlob(
       `/api/demonstrations/${step.demonstration_id}/steps/${step.id}/heatmap?format=png`);
@@ -133,6 +172,7 @@ async function refreshHeatmap(current) {
     return HEATMAP_MS;
   } catch (error) {
     if (!current()) return 0;
+    checkpointOf.iteration = null; // ask the training again before the next try
     overlay.hidden = true;
     note.textContent = `No heat map: ${error.message}`;
     return HEATMAP_RETRY_MS;
@@ -142,6 +182,14 @@ async function refreshHeatmap(current) {
 export function installCamera() {
   register({ heatmap: toggleHeatmap });
   on("selection", () => { if (heatmapOn) restartHeatmap(); });
+  // A checkpoint (or a new run) of the selected step: ask again at once.
+  for (const type of ["training.finished", "training.queued"]) {
+    on(type, (data) => {
+      if (data.step_id !== checkpointOf.step) return;
+      checkpointOf.iteration = null;
+      if (heatmapOn) restartHeatmap();
+    });
+  }
   keepStreaming($("#camera"));
   setInterval(renderFps, 500);
 }

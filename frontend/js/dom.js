@@ -40,3 +40,22 @@ export function showBlob(img, blob) {
   img.src = url;
   if (previous) URL.revokeObjectURL(previous);
 }
+
+// Asks the operator in the page's own dialog; resolves to the value of the button pressed, or
+// "" when it is cancelled (Escape, or Cancel). buttons: [{value, label, className}], the first
+// one focused.
+export function choose(title, text, buttons) {
+  const dialog = $("#confirm-dialog");
+  if (dialog.open) dialog.close("");
+  $("#confirm-title").textContent = title;
+  $("#confirm-text").textContent = text;
+  const all = [...buttons, { value: "", label: "Cancel", className: "secondary" }];
+  $("#confirm-buttons").replaceChildren(...all.map(({ value, label, className = "" }) =>
+    el("button", { value, textContent: label, className, dataset: { choice: value } })));
+  dialog.returnValue = "";
+  return new Promise((resolve) => {
+    dialog.addEventListener("close", () => resolve(dialog.returnValue), { once: true });
+    dialog.showModal();
+    $("#confirm-buttons button").focus();
+  });
+}

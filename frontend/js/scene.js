@@ -1,10 +1,15 @@
-// The simulated scene: the objects on the table; put one at a random pose, or reset the scene
-// to a preset.
+// The simulated scene: the objects on the table, kept live (read again while the robot moves or
+// a replay runs, when a step ends or the gripper holds something else); put one at a random
+// pose, or reset the scene to a preset.
 import { register } from "./actions.js";
 import { get, post } from "./api.js";
+import { tokenNeeded } from "./auth.js";
 import { $, degrees, el, fmt } from "./dom.js";
 import { attempt, say } from "./messages.js";
-import { on } from "./store.js";
+import { on, store } from "./store.js";
+
+const LIVE_MS = 500; // how often the objects are read again while things move
+const QUIET_MS = 5000; // ... and while nothing moves (another client may move them)
 
 const where = (object) => `(${fmt(object.center[0], 2)}, ${fmt(object.center[1], 2)}), yaw ${degrees(object.yaw, 0)}`;
 
@@ -18,9 +23,31 @@ function renderObjects(objects) {
   if (!objects.length) $("#scene-objects").append(el("li", { textContent: "The table is empty." }));
 }
 
+let loadedAt = 0;
+let loading = false;
+let holding; // what the gripper held in the last robot state
+
 async function loadScene() {
-  const objects = await attempt("Could not list the scene's objects", () => get("/api/scene/objects"));
-  if (objects) renderObjects(objects);
+  loading = true;
+  loadedAt = performance.now();
+  try {
+    const objects = await attempt("Could not list the scene's objects", () => get("/api/scene/objects"));
+    if (objects) renderObjects(objects);
+  } finally {
+    loading = false;
+  }
+}
+
+// Objects move when the robot does (a grasped object rides along, a placed one falls): read
+// them again at most every LIVE_MS then, and once more when it stops.
+let wasMoving = false;
+function onRobotState(state) {
+  const moving = state.moving || store.replayActive;
+  const changed = state.holding_object !== holding || (wasMoving && !moving);
+  holding = state.holding_object;
+  wasMoving = moving;
+  const due = performance.now() - loadedAt > (moving ? LIVE_MS : QUIET_MS);
+  if (!loading && !tokenNeeded() && (changed || due)) loadScene();
 }
 
 async function loadPresets() {
@@ -53,6 +80,8 @@ async function reset() {
 export function installScene() {
   register({ "scene-randomise": randomise, "scene-reset": reset });
   on("token", () => Promise.all([loadScene(), loadPresets()]));
+  on("robot_state", onRobotState);
+  on("step_result", () => loadScene());
   loadScene();
   loadPresets();
 }

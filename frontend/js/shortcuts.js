@@ -1,19 +1,23 @@
 // The keyboard shortcuts: one table, used by the key handler, the help overlay and the buttons'
 // tooltips. Keys are KeyboardEvent.key values (letters in lower case; Shift is ignored for them).
 
+// moves: the action moves the robot (Enter never presses its button); hold: it acts while its
+// key or button is held (a tap is one step); global: its key acts whatever has the focus.
 export const SHORTCUTS = [
   { action: "record-move", keys: ["m"], label: "Record a move step" },
-  { action: "record-pick", keys: ["p"], label: "Record a pick step (closes the gripper)" },
-  { action: "record-place", keys: ["l"], label: "Record a place step (opens the gripper)" },
-  { action: "jog-x+", keys: ["ArrowUp", "w"], label: "Jog +X (away from the base)" },
-  { action: "jog-x-", keys: ["ArrowDown", "s"], label: "Jog −X (towards the base)" },
-  { action: "jog-y+", keys: ["ArrowLeft", "a"], label: "Jog +Y (left)" },
-  { action: "jog-y-", keys: ["ArrowRight", "d"], label: "Jog −Y (right)" },
-  { action: "jog-z+", keys: ["r", "PageUp"], label: "Jog up (+Z)" },
-  { action: "jog-z-", keys: ["f", "PageDown"], label: "Jog down (−Z)" },
-  { action: "jog-yaw+", keys: ["q"], label: "Turn the gripper left (+yaw)" },
-  { action: "jog-yaw-", keys: ["e"], label: "Turn the gripper right (−yaw)" },
-  { action: "gripper", keys: ["g"], label: "Open / close the gripper" },
+  { action: "record-pick", keys: ["p"], label: "Record a pick step (closes the gripper)", moves: true },
+  { action: "record-place", keys: ["l"], label: "Record a place step (opens the gripper)", moves: true },
+  { action: "jog-x+", keys: ["ArrowUp", "w"], label: "Jog +X (away from the base); hold to keep going", moves: true, hold: true },
+  { action: "jog-x-", keys: ["ArrowDown", "s"], label: "Jog −X (towards the base); hold to keep going", moves: true, hold: true },
+  { action: "jog-y+", keys: ["ArrowLeft", "a"], label: "Jog +Y (left); hold to keep going", moves: true, hold: true },
+  { action: "jog-y-", keys: ["ArrowRight", "d"], label: "Jog −Y (right); hold to keep going", moves: true, hold: true },
+  { action: "jog-z+", keys: ["r", "PageUp"], label: "Jog up (+Z); hold to keep going", moves: true, hold: true },
+  { action: "jog-z-", keys: ["f", "PageDown"], label: "Jog down (−Z); hold to keep going", moves: true, hold: true },
+  { action: "jog-yaw+", keys: ["q"], label: "Turn the gripper left (+yaw); hold to keep going", moves: true, hold: true },
+  { action: "jog-yaw-", keys: ["e"], label: "Turn the gripper right (−yaw); hold to keep going", moves: true, hold: true },
+  { action: "gripper", keys: ["g"], label: "Open / close the gripper", moves: true },
+  { action: "home", keys: ["Home"], label: "Move the robot to its home pose", moves: true },
+  { action: "retract", keys: ["End"], label: "Retract: move the gripper straight up", moves: true },
   { action: "step-larger", keys: ["]"], label: "Larger jog step" },
   { action: "step-smaller", keys: ["["], label: "Smaller jog step" },
   { action: "select-previous", keys: [","], label: "Select the previous step" },
@@ -24,11 +28,11 @@ export const SHORTCUTS = [
   { action: "add-example", keys: ["x"], label: "Add an example to the selected pick step (jog above the object first)" },
   { action: "retrain", keys: ["t"], label: "Retrain the selected pick step's model" },
   { action: "heatmap", keys: ["h"], label: "Show / hide the selected pick step's heat map on the camera" },
-  { action: "replay", keys: ["Enter"], label: "Replay the open demonstration" },
-  { action: "replay-step", keys: ["o"], label: "Replay the selected step on its own" },
-  { action: "pause", keys: ["k", "Pause"], label: "Pause / resume the replay" },
-  { action: "stop", keys: [" "], label: "Stop the replay" },
-  { action: "estop", keys: ["Escape"], label: "Emergency stop" },
+  { action: "replay", keys: ["Enter"], label: "Replay the open demonstration", moves: true },
+  { action: "replay-step", keys: ["o"], label: "Replay the selected step on its own", moves: true },
+  { action: "pause", keys: ["k", "Pause"], label: "Pause / resume the replay", global: true },
+  { action: "stop", keys: [" "], label: "Stop the replay (or any motion)", global: true },
+  { action: "estop", keys: ["Escape"], label: "Emergency stop (also closes an open dialog)", global: true },
   { action: "scene-randomise", keys: ["z"], label: "Put the chosen scene object at a random pose" },
   { action: "new-demo", keys: ["n"], label: "New demonstration (type its name, Enter)" },
   { action: "help", keys: ["?"], label: "Show / hide this help" },
@@ -69,21 +73,116 @@ function isTyping(target) {
   return false;
 }
 
-// Calls run(action, event) for a shortcut key; Escape (e-stop) works even while typing.
+// What is open over the page: the help overlay or a dialog (the token, a confirmation).
+export function openOverlay() {
+  const help = document.querySelector("#help");
+  if (help && !help.hidden) return help;
+  return document.querySelector("dialog[open]");
+}
+
+function closeOverlay(overlay) {
+  if (overlay instanceof HTMLDialogElement) overlay.close("");
+  else overlay.hidden = true;
+}
+
+export const movesRobot = (action) => Boolean(shortcutFor(action)?.moves);
+
+// A press of a hold action's key or button: held until released (release() ends it).
+export class Hold {
+  constructor() {
+    this.held = true;
+    this.since = performance.now();
+    this.listeners = [];
+  }
+
+  onRelease(listener) {
+    this.listeners.push(listener);
+  }
+
+  release() {
+    if (!this.held) return;
+    this.held = false;
+    for (const listener of this.listeners) listener();
+  }
+}
+
+const holds = new Map(); // key -> the Hold of the press it started
+export function releaseAll() {
+  for (const hold of holds.values()) hold.release();
+  holds.clear();
+}
+
+// Calls run(action, hold) for a shortcut key. In the capture phase, so that the global keys
+// (Escape e-stop, Space stop, K pause) act whatever has the focus: a button clicked a moment ago
+// would otherwise take Space or Enter as a press of itself. Escape also closes an open dialog
+// or overlay (and works while typing); while one is open, no other shortcut acts but Space and K.
+// Enter never presses a focused button that moves the robot.
 export function installShortcuts(run) {
-  document.addEventListener("keydown", (event) => {
+  window.addEventListener("keydown", (event) => {
     if (event.ctrlKey || event.metaKey || event.altKey || event.isComposing) return;
-    const shortcut = BY_KEY.get(normalise(event.key));
-    if (!shortcut) return;
-    if (isTyping(event.target)) {
-      if (shortcut.action !== "estop") return;
-      event.target.blur();
+    const key = normalise(event.key);
+    const shortcut = BY_KEY.get(key);
+    const target = event.target;
+    const overlay = openOverlay();
+    if (key === "Escape") {
+      event.preventDefault();
+      event.stopPropagation();
+      if (overlay) closeOverlay(overlay);
+      if (isTyping(target)) target.blur();
+      releaseAll();
+      run("estop");
+      return;
     }
-    // Enter and Space on a focused button click it, as usual.
-    if ((event.key === "Enter" || event.key === " ") && event.target instanceof Element &&
-        event.target.closest("button, a, summary")) return;
+    const onButton = target instanceof Element && target.closest("button, a, summary");
+    if (key === "Enter" && onButton && movesRobot(onButton.dataset?.action)) {
+      event.preventDefault(); // Enter does not press a button that moves the robot
+      event.stopPropagation();
+      return;
+    }
+    if (!shortcut) return;
+    if (shortcut.global && !isTyping(target)) {
+      event.preventDefault();
+      event.stopPropagation();
+      if (!event.repeat) run(shortcut.action);
+      return;
+    }
+    if (overlay) {
+      if (shortcut.action === "help" && overlay.id === "help") {
+        event.preventDefault();
+        run("help");
+      }
+      return; // nothing else acts behind a dialog or the help
+    }
+    if (isTyping(target)) return;
+    if (key === "Enter" && onButton) return; // Enter on a focused button presses it, as usual
     event.preventDefault();
-    run(shortcut.action, event);
+    if (shortcut.hold) {
+      if (event.repeat || holds.has(key)) return; // the key is held: its first press goes on
+      const hold = new Hold();
+      holds.set(key, hold);
+      run(shortcut.action, hold);
+      return;
+    }
+    if (event.repeat) return;
+    run(shortcut.action);
+  }, true);
+  window.addEventListener("keyup", (event) => {
+    const key = normalise(event.key);
+    if (key === " " && !isTyping(event.target)) event.preventDefault(); // Space clicks on key up
+    const hold = holds.get(key);
+    if (hold) {
+      holds.delete(key);
+      hold.release();
+    }
+  }, true);
+  window.addEventListener("blur", releaseAll); // a key released elsewhere never comes back up
+  // A button keeps the focus after a mouse click: give it back to the page, so that Enter and
+  // Space mean their shortcuts and not "press the button I clicked a moment ago".
+  document.addEventListener("click", (event) => {
+    if (event.detail > 0) event.target.closest?.("button, summary")?.blur();
+  });
+  document.addEventListener("change", (event) => {
+    if (event.target instanceof HTMLSelectElement) event.target.blur();
   });
 }
 

@@ -3,7 +3,7 @@
 import { register } from "./actions.js";
 import { del, get, patch, post } from "./api.js";
 import { withToken } from "./auth.js";
-import { $, actionButton, el, fmtVector, plural } from "./dom.js";
+import { $, actionButton, choose, el, fmt, fmtVector, plural } from "./dom.js";
 import { attempt, say } from "./messages.js";
 import { emit, on, selectedStep, stepName, store } from "./store.js";
 
@@ -77,6 +77,7 @@ function renderSteps() {
   if (!demo.steps.length) {
     list.append(el("li", { className: "muted", textContent: "No steps yet: jog the robot and record Move, Pick or Place." }));
   }
+  emit("steps.rendered", demo);
 }
 
 function stepItem(step) {
@@ -107,14 +108,45 @@ function stepItem(step) {
 }
 
 function thumbnail(step) {
-  const img = el("img", { className: "thumb", alt: `step ${step.position + 1}` });
+  const img = el("img", { className: "thumb", alt: `step ${step.position + 1}`, title: "Click for a larger view" });
   if (step.thumbnail_url) img.src = withToken(step.thumbnail_url);
+  img.addEventListener("click", (event) => {
+    event.stopPropagation();
+    select(step.id);
+    showFrame(step);
+  });
   return img;
+}
+
+// A larger view of the step's camera frame, with its parameters.
+function showFrame(step) {
+  if (!step.frame_url) return;
+  const dialog = $("#frame-dialog");
+  $("#frame-title").textContent = `${stepName(step)}: camera frame`;
+  $("#frame-image").src = withToken(step.frame_url);
+  $("#frame-details").textContent = `at ${fmtVector(step.ee_position)} m, gripper ${fmt(step.gripper_width * 1000, 1)} mm, ` +
+    `replayed with ${controllerName(step)}`;
+  dialog.showModal();
+}
+
+let defaults = {}; // the controller each action replays with by default (GET /api/controllers/defaults)
+const controllerName = (step) => step.controller ?? `${defaults[step.action] ?? "the default"} (the default for a ${step.action})`;
+
+async function loadDefaults() {
+  const answer = await get("/api/controllers/defaults").catch(() => null);
+  if (!answer) return;
+  defaults = answer;
+  for (const option of document.querySelectorAll("#steps select.controller option[value=default]")) {
+    const action = option.closest("li.step")?.classList.contains("pick") ? "pick"
+      : option.closest("li.step")?.classList.contains("place") ? "place" : "move";
+    option.textContent = defaults[action] ? `default (${defaults[action]})` : "default";
+  }
 }
 
 function controllerSelect(step) {
   const select = el("select", { className: "controller", title: "Controller used to replay this step" },
-    ...CONTROLLERS.map((name) => el("option", { value: name, textContent: name })));
+    ...CONTROLLERS.map((name) => el("option", { value: name,
+      textContent: name === "default" && defaults[step.action] ? `default (${defaults[step.action]})` : name })));
   select.value = step.controller ?? "default";
   select.addEventListener("change", () => setController(step, select));
   return select;
@@ -214,6 +246,13 @@ async function record(action) {
 export async function addExample(given) {
   const step = targetStep(given, { pick: true });
   if (!step) return;
+  const running = store.activeTraining(step.id);
+  if (running) {
+    const done = running.total ? ` (${Math.floor(100 * running.iteration / running.total)} % done)` : "";
+    if (await choose(`${stepName(step)} is still training`,
+      `Adding an example stops its training${done} and starts it again with the new example.`,
+      [{ value: "add", label: "Add the example and restart training" }]) !== "add") return;
+  }
   const example = await attempt(`Could not add an example to ${stepName(step)}`, () =>
     post(`${stepsUrl(step)}/examples`));
   if (!example) return;
@@ -222,13 +261,60 @@ export async function addExample(given) {
   if (example.training_run_id) emit("training.started", { id: example.training_run_id, step_id: step.id });
 }
 
+// The steps that depend on `step`: a pick learns the object's look from the camera frame of the
+// step before it (its hover) and repeats the demonstrated motion from that pose to its grasp.
+export function dependents(step) {
+  if (step.demonstration_id !== store.demo?.id) return [];
+  const next = store.demo.steps.find((s) => s.position === step.position + 1);
+  return next?.action === "pick" ? [next] : [];
+}
+
+async function robotPosition() {
+  const state = await get("/api/robot/state").catch(() => null);
+  return state?.ee_pose.position ?? null;
+}
+
+const latestRun = async (step) =>
+  (await get(`/api/training-runs?step_id=${step.id}&limit=1`).catch(() => null))?.items?.[0] ?? null;
+
 async function rerecord(given) {
   const step = targetStep(given);
   if (!step) return;
+  const [pick] = dependents(step);
+  let retrain = false;
+  let before = null; // the pick's latest training run before the re-recording
+  if (pick) {
+    const now = await robotPosition();
+    const moved = now ? Math.hypot(...now.map((v, i) => v - step.ee_position[i])) : null;
+    const by = moved != null ? ` Re-recording it here moves it by ${fmt(moved * 100, 1)} cm.` : "";
+    const choice = await choose(`Step ${step.position + 1} is the hover of step ${pick.position + 1}`,
+      `${stepName(pick)} depends on this step: it learned the object's look from this step's camera frame, ` +
+      `and comes down from this pose to its grasp the way it was shown.${by} After re-recording, step ` +
+      `${pick.position + 1} must be retrained from the new frame, and re-recorded too if its grasp should change.`,
+      [{ value: "retrain", label: `Re-record and retrain step ${pick.position + 1}` },
+        { value: "only", label: "Re-record only", className: "secondary" }]);
+    if (!choice) return;
+    retrain = choice === "retrain";
+    before = await latestRun(pick);
+  }
   const updated = await attempt(`Could not re-record ${stepName(step)}`, () => post(`${stepsUrl(step)}/rerecord`));
   if (!updated) return;
   say(`Re-recorded ${stepName(step)} at ${fmtVector(updated.ee_position)}.`);
   await refreshDemo();
+  if (!pick) return;
+  // The server retrains a pick whose hover changed by itself when it trains automatically.
+  const latest = await latestRun(pick);
+  let training = ["queued", "running"].includes(latest?.status) && latest.id > (before?.id ?? 0);
+  if (retrain && !training) {
+    const run = await attempt(`Could not retrain ${stepName(pick)}`, () => post(`${stepsUrl(pick)}/train`, {}));
+    if (run) emit("training.started", { id: run.id, step_id: pick.id });
+    training = Boolean(run);
+  }
+  if (training) {
+    say(`${stepName(pick)} retrains from the new hover frame. If its grasp should change too, jog there and re-record it (C).`);
+  } else {
+    say(`${stepName(pick)} still learns from the old hover frame: retrain it (T) before replaying.`, "error");
+  }
 }
 
 async function moveStep(step, position) {
@@ -264,6 +350,11 @@ async function setController(step, select) {
 async function deleteStep(given) {
   const step = targetStep(given);
   if (!step) return;
+  const [pick] = dependents(step);
+  const warning = pick ? ` ${stepName(pick)} uses it as its hover: it would learn from the step before instead.` : "";
+  const extra = step.action === "pick" && step.example_count ? ` Its ${plural(step.example_count, "extra example")} go too.` : "";
+  if (await choose(`Delete step ${step.position + 1}?`, `Delete ${stepName(step)}?${extra}${warning}`,
+    [{ value: "delete", label: `Delete step ${step.position + 1}`, className: "danger" }]) !== "delete") return;
   const done = await attempt(`Could not delete step ${step.position + 1}`, () => del(stepsUrl(step)));
   if (done === undefined) return;
   await refreshDemo();
@@ -283,4 +374,9 @@ export function installSteps() {
     "delete-step": deleteStep,
   });
   on("token", () => refreshDemo()); // the thumbnails' URLs carry the token
+  on("token", loadDefaults);
+  loadDefaults();
+  $("#frame-dialog").addEventListener("click", (event) => {
+    if (event.target === $("#frame-dialog")) $("#frame-dialog").close();
+  });
 }

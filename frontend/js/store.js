@@ -8,6 +8,9 @@ export const store = {
   demo: null, // the open demonstration, with its steps
   selectedStepId: null,
   socketLive: false,
+  reachable: true, // the server answered the last request
+  replayActive: false, // a replay the page follows is running (the robot is the replay's)
+  activeTraining: () => null, // stepId -> its training run still going, if any (training.js)
 };
 
 const listeners = new Map();

@@ -392,7 +392,7 @@ class SmartGraspController(Controller):
         hover = context.previous
         model = self.models(step.step_id) if step.step_id is not None else None
         if model is None or hover is None:
-            why = (f"pick step {step.step_id} has no trained model yet" if hover is not None
+            why = (f"pick step {step.index + 1} has no trained model yet" if hover is not None
                    else "the pick step has no hover step before it")
             result = self.fallback.execute(context)
             return StepResult(result.outcome, result.controller, result.duration, result.holding_object,

@@ -328,6 +328,13 @@ def get_step(session: Session, demonstration_id: int, step_id: int) -> tuple[Ste
         return step, _example_count(session, step.id)
 
 
+def step_after(session: Session, demonstration_id: int, position: int) -> Step | None:
+    """The step that follows ``position`` in the demonstration, if any."""
+    with _transaction(session):
+        return session.scalar(select(Step).where(Step.demonstration_id == demonstration_id,
+                                                 Step.position == position + 1))
+
+
 def _example_count(session: Session, step_id: int) -> int:
     return session.scalar(select(func.count(Example.id)).where(Example.step_id == step_id)) or 0
 

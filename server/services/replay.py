@@ -244,7 +244,8 @@ class ReplayEngine:
             self._publish("step_result", {"run_id": run.run_id, **record})
             if result.outcome is not Outcome.SUCCEEDED:
                 run.status = ReplayStatus.FAILED
-                run.error = f"step {index} ({step.action}) {result.outcome.value}: {result.error}"
+                # numbered as the operator's list numbers them (from 1), not by index or id
+                run.error = f"step {index + 1} ({step.action}) {result.outcome.value}: {result.error}"
                 return False
             return True
 

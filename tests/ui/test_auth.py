@@ -6,6 +6,7 @@ wrong), kept in sessionStorage; fetch sends it as a Bearer header, the WebSocket
 from __future__ import annotations
 
 import importlib.util
+import time
 
 import httpx
 import pytest
@@ -95,7 +96,11 @@ def test_cancelling_the_dialog_shows_the_refusal_and_the_header_button_asks_agai
     page.reload(wait_until="domcontentloaded")
     expect(page.locator("#token-dialog")).to_be_visible()
     page.locator("#token-cancel").click()
-    expect(page.locator("#messages .message.error").first).to_contain_text("401")
+    errors = page.locator("#messages .message.error")
+    expect(errors.first).to_contain_text("asks for its API token")
+    expect(page.locator("#estop")).to_have_text("E-stop unavailable: API token needed")
+    time.sleep(3)  # what polls in the background waits for the token: no flood of refusals
+    expect(errors).to_have_count(1)
     button = page.locator("#token-button")
     expect(button).to_be_visible()
     button.click()
@@ -104,3 +109,5 @@ def test_cancelling_the_dialog_shows_the_refusal_and_the_header_button_asks_agai
     expect(page.locator("#scene-objects li")).to_have_count(3)  # the panels reload
     expect(page.locator("#estop-state")).to_have_text("off")
     expect(page.locator("#live")).to_have_text("live")
+    expect(page.locator("#estop")).to_have_text("E-STOP")
+    expect(errors).to_have_count(0)  # the refusals are old news once the token is given

@@ -102,7 +102,8 @@ def test_a_refused_action_shows_the_servers_message(page, lab, screenshots):
     page.keyboard.press("p")  # a pick needs a hover step before it: 422
     message = page.locator("#messages .message.error")
     expect(message).to_contain_text("a pick step needs a step before it")
-    expect(message).to_contain_text("422")
+    expect(message).not_to_contain_text("422")  # an operator's words: no status codes, no variable names
+    expect(message).not_to_contain_text("p_hover")
     expect(page.locator("#steps li.step")).to_have_count(0)
     page.screenshot(path=screenshots / "06-refused.png")
 
@@ -125,6 +126,7 @@ def test_buttons_record_edit_and_delete(page, api, lab):
     expect(page.locator("#messages .message.error").first).to_contain_text("only runs pick steps")
     expect(select).to_have_value("cartesian")
     step.locator("button", has_text="Delete").click()
+    page.locator("#confirm-dialog button", has_text="Delete step 1").click()  # asked first
     expect(step).to_have_count(0)
     page.once("dialog", lambda dialog: dialog.accept())
     page.locator("#demos li.open button", has_text="Delete").click()
@@ -140,12 +142,15 @@ def test_e_stop_from_the_keyboard_refuses_motion_until_released(page, api):
     expect(page.locator("#estop-state")).to_have_text("ENGAGED")
     assert api.get("/api/robot/state").json()["estop_engaged"] is True
     assert api.post("/api/robot/jog", json={"dz": 0.01}).status_code == 409
-    page.keyboard.press("r")  # a jog now is refused, and the page says why
-    expect(page.locator("#messages .message.error").first).to_contain_text("emergency stop")
+    expect(page.locator("#messages .message.pinned")).to_contain_text("Emergency stop engaged")  # pinned on top
+    page.keyboard.press("r")  # a jog now is refused, and the page says why (under the pinned one)
+    expect(page.locator("#messages-list .message.error").first).to_contain_text("emergency stop")
+    expect(page.locator("#messages-list .message.error").first).not_to_contain_text("/api/")
     expect(page.locator("#estop-clear")).to_have_text("Release e-stop")
     page.locator("#estop-clear").click()
     expect(page.locator("#estop-banner")).to_be_hidden()
     expect(page.locator("#estop-state")).to_have_text("off")
+    expect(page.locator("#messages .message.pinned")).to_have_count(0)
     assert api.post("/api/robot/jog", json={"dz": 0.01}).status_code == 200
 
 

@@ -98,6 +98,7 @@ def test_a_missed_pick_asks_for_a_demonstration_and_its_button_adds_an_example(p
     page.locator("button[data-action=replay]").click()
     status = page.locator("[data-testid=run-status]")
     expect(status).to_contain_text("failed", timeout=REPLAY_TIMEOUT_MS)
+    expect(page.locator("#replay .error-text")).to_contain_text("step 2 (pick) missed")  # the list's number
     missed = page.locator(f"#replay tr[data-step-id='{pick_id}']")
     expect(missed.locator("td:nth-child(4)")).to_have_text("missed")
     expect(missed).to_contain_text("missed, add a demonstration")

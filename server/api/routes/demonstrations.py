@@ -166,12 +166,16 @@ def update_step(demonstration_id: int, step_id: int, body: StepUpdate, session: 
 
 @router.post("/{demonstration_id}/steps/{step_id}/rerecord", response_model=StepOut, responses=RECORDING)
 def rerecord_step(demonstration_id: int, step_id: int, session: SessionDep,
-                  robot: RobotServiceDep) -> StepOut:
+                  robot: RobotServiceDep, request: Request) -> StepOut:
     """Replace the step's pose, joints, gripper width and frame by the live robot's. The gripper
-    is not touched."""
+    is not touched. A pick step right after it learns from its frame (its hover): that pick is
+    queued for training again unless ``COBOT_AUTO_TRAIN`` is off."""
     store.get_step(session, demonstration_id, step_id)  # 404 before rendering a frame
     store.rerecord_step(session, demonstration_id, step_id, _snapshot(robot))
     step, examples = store.get_step(session, demonstration_id, step_id)
+    following = store.step_after(session, demonstration_id, step.position)
+    if following is not None and following.action == "pick":
+        request.app.state.training.retrain(following.id)
     return StepOut.from_step(step, examples)
 
 
