@@ -33,6 +33,7 @@ export const SHORTCUTS = [
   { action: "pause", keys: ["k", "Pause"], label: "Pause / resume the replay", global: true },
   { action: "stop", keys: [" "], label: "Stop the replay (or any motion)", global: true },
   { action: "estop", keys: ["Escape"], label: "Emergency stop (also closes an open dialog)", global: true },
+  { action: "undo", keys: ["u"], label: "Undo the last change to the steps (delete, re-record, move, add an example)" },
   { action: "scene-randomise", keys: ["z"], label: "Put the chosen scene object at a random pose" },
   { action: "new-demo", keys: ["n"], label: "New demonstration (type its name, Enter)" },
   { action: "help", keys: ["?"], label: "Show / hide this help" },

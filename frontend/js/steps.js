@@ -31,6 +31,7 @@ export function closeDemo(id) {
 function setDemo(demo, selectedId) {
   store.demo = demo;
   renderSteps();
+  loadUndo();
   emit("demo", demo);
   select(demo?.steps.some((s) => s.id === selectedId) ? selectedId : defaultSelection(demo));
 }
@@ -360,6 +361,39 @@ async function deleteStep(given) {
   await refreshDemo();
 }
 
+// -- undo (kept by the server: it survives a reload) ------------------------------------------
+
+let undoFor = null; // the demonstration whose undo history is shown
+
+async function loadUndo() {
+  const demo = store.demo;
+  const button = $("#undo-button");
+  undoFor = demo?.id ?? null;
+  if (!demo) {
+    button.disabled = true;
+    return;
+  }
+  const history = await get(`/api/demonstrations/${demo.id}/undo`).catch(() => null);
+  if (undoFor !== demo.id) return;
+  const last = history?.items?.[0];
+  button.disabled = !last;
+  button.dataset.title = last ? `Undo: ${last.label}` : "Nothing to undo";
+  button.title = `${button.dataset.title} (U)`;
+  button.dataset.count = String(history?.items?.length ?? 0);
+}
+
+async function undoLast() {
+  if (!store.demo) {
+    say("Open a demonstration first.", "error");
+    return;
+  }
+  const id = store.demo.id;
+  const answer = await attempt("Could not undo", () => post(`/api/demonstrations/${id}/undo`));
+  if (!answer) return;
+  say(`Undone: ${answer.undone.label}.` + (answer.remaining ? "" : " Nothing more to undo."));
+  if (store.demo?.id === id) setDemo(answer.demonstration, store.selectedStepId);
+}
+
 export function installSteps() {
   register({
     "record-move": () => record("move"),
@@ -372,6 +406,7 @@ export function installSteps() {
     rerecord,
     "add-example": addExample,
     "delete-step": deleteStep,
+    undo: undoLast,
   });
   on("token", () => refreshDemo()); // the thumbnails' URLs carry the token
   on("token", loadDefaults);

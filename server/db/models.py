@@ -153,6 +153,25 @@ class ReplayRun(Base):
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
 
 
+class StepEdit(Base):
+    """A change to a demonstration's steps that can be undone (deleted, re-recorded, moved, an
+    example added; the newest ``server.services.undo.UNDO_DEPTH`` per demonstration are kept).
+    ``undo`` holds what it takes to put things back, with the PNG bytes of any frame the change
+    may have left unused (and so deleted)."""
+
+    __tablename__ = "step_edits"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    demonstration_id: Mapped[int] = mapped_column(
+        ForeignKey("demonstrations.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    """``delete`` | ``rerecord`` | ``move`` | ``example``."""
+    label: Mapped[str] = mapped_column(String(200))
+    """What was done, in the operator's words ("delete step 3 (pick)")."""
+    undo: Mapped[dict] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
 RUN_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 ACTIVE_RUN_STATUSES = ("queued", "running")
 

@@ -24,7 +24,7 @@ import numpy as np
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session, selectinload
 
-from server.db.models import ACTIONS, Demonstration, Example, Step, utcnow
+from server.db.models import ACTIONS, Demonstration, Example, Frame, Step, utcnow
 from server.errors import MAX_ID, InvalidRequest, NotFound, check_id
 from server.services import frames
 from sim_backend.kinematics import JOINT_LOWER, JOINT_UPPER, Workspace
@@ -534,3 +534,89 @@ def delete_example(session: Session, demonstration_id: int, step_id: int, exampl
         session.delete(example)
         session.flush()
         frames.delete_orphans(session, {frame_id})
+
+
+# -- putting steps back (undo) ----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StoredFrame:
+    """A frame's bytes, kept so that a step can get it back after the frame was deleted."""
+
+    png: bytes
+    width: int
+    height: int
+
+
+def step_record(session: Session, demonstration_id: int, step_id: int) -> dict[str, Any]:
+    """Everything :func:`restore_step` needs to put the step back as it is now: its fields, its
+    examples, and the frames they use (``frames``: frame id -> :class:`StoredFrame`)."""
+    with _transaction(session):
+        _demonstration(session, demonstration_id)
+        step = _step(session, demonstration_id, step_id)
+        examples = list(session.scalars(select(Example).where(Example.step_id == step.id).order_by(Example.id)))
+        frame_ids = {step.frame_id} | {e.frame_id for e in examples}
+        stored = {}
+        for frame_id in frame_ids - {None}:
+            frame = session.get(Frame, frame_id)
+            if frame is not None:
+                stored[frame_id] = StoredFrame(frame.png, frame.width, frame.height)
+        return {
+            "step_id": step.id, "position": step.position, "action": step.action,
+            "ee_position": list(step.ee_position), "ee_orientation": list(step.ee_orientation),
+            "joint_positions": list(step.joint_positions), "gripper_width": step.gripper_width,
+            "controller": step.controller, "frame_id": step.frame_id, "wants_example": bool(step.wants_example),
+            "examples": [{"frame_id": e.frame_id, "ee_position": list(e.ee_position),
+                          "ee_orientation": list(e.ee_orientation), "joint_positions": list(e.joint_positions)}
+                         for e in examples],
+            "frames": stored,
+        }
+
+
+def _frame_back(session: Session, record: Mapping[str, Any], frame_id: int | None) -> int | None:
+    if frame_id is None:
+        return None
+    kept: StoredFrame | None = record["frames"].get(frame_id)
+    if kept is None:  # still stored, or lost: the step keeps the id it had if the row is there
+        return frame_id if session.get(Frame, frame_id) is not None else None
+    return frames.store_png(session, kept.png, kept.width, kept.height).id
+
+
+def restore_step(session: Session, demonstration_id: int, record: Mapping[str, Any]) -> Step:
+    """Insert a deleted step back at its position (the steps from there on move down), with its
+    examples and frames (a new id)."""
+    with _transaction(session):
+        _lock_for_edit(session, demonstration_id)
+        count = _step_count(session, demonstration_id)
+        position = min(record["position"], count)
+        _shift(session, demonstration_id, position, count, +1)
+        step = Step(demonstration_id=demonstration_id, position=position, action=record["action"],
+                    ee_position=record["ee_position"], ee_orientation=record["ee_orientation"],
+                    joint_positions=record["joint_positions"], gripper_width=record["gripper_width"],
+                    controller=record["controller"], frame_id=_frame_back(session, record, record["frame_id"]),
+                    wants_example=record["wants_example"])
+        _insert_step(session, step)
+        for example in record["examples"]:
+            frame_id = _frame_back(session, record, example["frame_id"])
+            if frame_id is not None:
+                session.add(Example(step_id=step.id, frame_id=frame_id, ee_position=example["ee_position"],
+                                    ee_orientation=example["ee_orientation"],
+                                    joint_positions=example["joint_positions"]))
+        session.flush()
+        _check_first_step_is_not_a_pick(session, demonstration_id, "putting the step back")
+    return step
+
+
+def restore_recording(session: Session, demonstration_id: int, record: Mapping[str, Any]) -> Step:
+    """Give a re-recorded step back the pose, joints, gripper width and frame it had."""
+    with _transaction(session):
+        _lock_for_edit(session, demonstration_id)
+        step = _step(session, demonstration_id, record["step_id"])
+        old_frame = step.frame_id
+        step.ee_position, step.ee_orientation = record["ee_position"], record["ee_orientation"]
+        step.joint_positions, step.gripper_width = record["joint_positions"], record["gripper_width"]
+        step.frame_id = _frame_back(session, record, record["frame_id"])
+        session.flush()
+        if old_frame is not None and old_frame != step.frame_id:
+            frames.delete_orphans(session, {old_frame})
+    return step

@@ -62,5 +62,5 @@ def test_importing_a_file_that_is_no_archive_shows_the_servers_message(page, lab
     page.set_input_files("#import-file", str(bogus))
     message = page.locator("#messages .message.error").first
     expect(message).to_contain_text("Could not import not-an-archive.zip")
-    expect(message).to_contain_text("422")
+    expect(message).to_contain_text("not a ZIP archive")
     assert lab.ok(lab.api.get("/api/demonstrations?limit=200"))["total"] == before

@@ -125,8 +125,8 @@ def test_the_e_stop_stays_in_sight_at_1024x768_beside_two_columns(page, lab, pic
 
 
 def test_the_e_stop_says_it_cannot_work_while_the_server_is_unreachable(browser, live_server_factory, screenshots):
-    from tests.ui.conftest import Console
     from server.process import ServerProcess
+    from tests.ui.conftest import Console
 
     first = live_server_factory()
     again = ServerProcess(first.env["COBOT_DATA_DIR"], {"COBOT_AUTO_TRAIN": "false"})

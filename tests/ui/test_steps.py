@@ -105,3 +105,27 @@ def test_add_an_example_to_a_pick_step_by_button_and_by_keyboard(page, lab, pick
     page.locator(f"#steps li.step[data-id='{move_id}']").click(position={"x": 5, "y": 5})
     page.keyboard.press("x")  # not a pick step: the page says so, nothing is sent
     expect(page.locator("#messages .message.error").first).to_contain_text("is not a pick step")
+
+
+def test_delete_asks_first_and_undo_puts_the_step_back_even_after_a_reload(page, lab, pick_and_place):
+    copy = lab.ok(lab.api.post(f"/api/demonstrations/{pick_and_place['id']}/duplicate",
+                               json={"name": "undo on the page"}), 201)
+    last = copy["steps"][3]
+    lab.open_demo(page, "undo on the page")
+    items = page.locator("#steps li.step")
+    undo = page.locator("#undo-button")
+    expect(undo).to_be_disabled()
+    items.nth(3).locator("button[data-action=delete-step]").click()
+    page.locator("#confirm-dialog button", has_text="Delete step 4").click()
+    expect(items).to_have_count(3)
+    expect(undo).to_be_enabled()
+    expect(undo).to_have_attribute("title", "Undo: delete step 4 (place) (U)")
+
+    lab.open_demo(page, "undo on the page")  # a reload: the server kept the history
+    expect(page.locator("#undo-button")).to_be_enabled()
+    page.keyboard.press("u")
+    expect(items).to_have_count(4)
+    expect(page.locator("#messages")).to_contain_text("Undone: delete step 4 (place)")
+    steps = lab.ok(lab.api.get(f"/api/demonstrations/{copy['id']}"))["steps"]
+    assert steps[3]["action"] == "place" and steps[3]["ee_position"] == pytest.approx(last["ee_position"])
+    expect(page.locator("#undo-button")).to_be_disabled()

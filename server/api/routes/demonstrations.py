@@ -29,7 +29,9 @@ from server.demonstration_schemas import (
 )
 from server.errors import MAX_ID, Conflict, InvalidRequest
 from server.services import demonstrations as store
+from server.services import undo
 from server.services.robot import RobotService
+from server.undo_schemas import StepEditOut, UndoHistoryOut, UndoneOut
 from sim_backend.robot import RobotError
 
 log = logging.getLogger(__name__)
@@ -170,8 +172,9 @@ def rerecord_step(demonstration_id: int, step_id: int, session: SessionDep,
     """Replace the step's pose, joints, gripper width and frame by the live robot's. The gripper
     is not touched. A pick step right after it learns from its frame (its hover): that pick is
     queued for training again unless ``COBOT_AUTO_TRAIN`` is off."""
-    store.get_step(session, demonstration_id, step_id)  # 404 before rendering a frame
+    before = store.step_record(session, demonstration_id, step_id)  # 404 before rendering a frame
     store.rerecord_step(session, demonstration_id, step_id, _snapshot(robot))
+    undo.rerecorded(session, demonstration_id, before)
     step, examples = store.get_step(session, demonstration_id, step_id)
     following = store.step_after(session, demonstration_id, step.position)
     if following is not None and following.action == "pick":
@@ -184,15 +187,51 @@ def rerecord_step(demonstration_id: int, step_id: int, session: SessionDep,
 def move_step(demonstration_id: int, step_id: int, body: MoveStepRequest,
               session: SessionDep) -> DemonstrationOut:
     """Move a step to another position; the answer is the demonstration in its new order."""
-    return DemonstrationOut.from_detail(store.move_step(session, demonstration_id, step_id, body.position))
+    step, _ = store.get_step(session, demonstration_id, step_id)
+    detail = store.move_step(session, demonstration_id, step_id, body.position)
+    undo.moved(session, demonstration_id, step_id, step.action, step.position, body.position)
+    return DemonstrationOut.from_detail(detail)
 
 
 @router.delete("/{demonstration_id}/steps/{step_id}", status_code=status.HTTP_204_NO_CONTENT,
                responses=NOT_FOUND)
 def delete_step(demonstration_id: int, step_id: int, session: SessionDep) -> Response:
-    """Delete a step and its examples; the steps after it move up."""
+    """Delete a step and its examples; the steps after it move up (``POST .../undo`` puts it back)."""
+    before = store.step_record(session, demonstration_id, step_id)
     store.delete_step(session, demonstration_id, step_id)
+    undo.deleted(session, demonstration_id, before)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+# -- undo -------------------------------------------------------------------------------------
+
+
+@router.get("/{demonstration_id}/undo", response_model=UndoHistoryOut, responses=NOT_FOUND)
+def undo_history(demonstration_id: int, session: SessionDep) -> UndoHistoryOut:
+    """The step edits that can be undone (the newest 20: steps deleted, re-recorded or moved,
+    examples added), newest first."""
+    return UndoHistoryOut(items=[StepEditOut.from_row(e) for e in undo.history(session, demonstration_id)])
+
+
+@router.post("/{demonstration_id}/undo", response_model=UndoneOut,
+             responses={**NOT_FOUND, 409: {"description": "nothing to undo, or it cannot be undone any more"}})
+def undo_last_edit(demonstration_id: int, session: SessionDep, request: Request) -> UndoneOut:
+    """Undo the newest step edit: a deleted step comes back (with its examples and frames), a
+    re-recorded one gets its old pose and frame, a moved one its old place, an added example
+    goes. A pick step whose data changed is queued for training again (``COBOT_AUTO_TRAIN``)."""
+    edit, step_id = undo.undo_last(session, demonstration_id)
+    detail = store.get_demonstration(session, demonstration_id)
+    at = next((i for i, step in enumerate(detail.steps) if step.id == step_id), None)
+    if at is not None and edit.kind != "move":
+        # the pick whose data changed: the step itself (its examples), or the pick it is the hover of
+        picks = [detail.steps[at]] if edit.kind != "rerecord" else []
+        picks += detail.steps[at + 1:at + 2] if edit.kind != "example" else []
+        for step in picks:
+            if step.action == "pick":
+                request.app.state.training.retrain(step.id)
+    remaining = len(undo.history(session, demonstration_id))
+    return UndoneOut(undone=StepEditOut.from_row(edit), remaining=remaining,
+                     demonstration=DemonstrationOut.from_detail(detail))
 
 
 # -- examples ---------------------------------------------------------------------------------
@@ -211,6 +250,7 @@ def add_example(demonstration_id: int, step_id: int, session: SessionDep, robot:
         raise InvalidRequest(f"step {step_id} is a {step.action!r} step: extra examples "
                                    "belong to pick steps only")
     example = store.add_example(session, demonstration_id, step_id, _snapshot(robot))
+    undo.example_added(session, demonstration_id, step_id, example.id, step.position)
     run = request.app.state.training.retrain(step_id)
     return AddedExampleOut(**ExampleOut.from_example(example).model_dump(),
                            training_run_id=run.id if run is not None else None)
