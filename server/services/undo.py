@@ -32,8 +32,8 @@ def _transaction(session: Session) -> Iterator[Session]:
 
 
 def _encode(record: dict[str, Any]) -> dict[str, Any]:
-    frames = {str(frame_id): {"png": base64.b64encode(f.png).decode("ascii"), "width": f.width, "height": f.height}
-              for frame_id, f in record["frames"].items()}
+    frames = {str(frame_id): {"png": base64.b64encode(f.png).decode("ascii"), "width": f.width,
+                              "height": f.height} for frame_id, f in record["frames"].items()}
     return {**record, "frames": frames}
 
 
@@ -64,8 +64,8 @@ def deleted(session: Session, demonstration_id: int, before: dict[str, Any]) -> 
 
 
 def rerecorded(session: Session, demonstration_id: int, before: dict[str, Any]) -> None:
-    record(session, demonstration_id, "rerecord", f"re-record {_step_label(before['action'], before['position'])}",
-           _encode({**before, "examples": []}))
+    label = f"re-record {_step_label(before['action'], before['position'])}"
+    record(session, demonstration_id, "rerecord", label, _encode({**before, "examples": []}))
 
 
 def moved(session: Session, demonstration_id: int, step_id: int, action: str, old: int, new: int) -> None:
@@ -74,7 +74,8 @@ def moved(session: Session, demonstration_id: int, step_id: int, action: str, ol
                {"step_id": step_id, "position": old})
 
 
-def example_added(session: Session, demonstration_id: int, step_id: int, example_id: int, position: int) -> None:
+def example_added(session: Session, demonstration_id: int, step_id: int, example_id: int,
+                  position: int) -> None:
     record(session, demonstration_id, "example", f"add an example to step {position + 1} (pick)",
            {"step_id": step_id, "example_id": example_id})
 

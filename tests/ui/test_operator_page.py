@@ -142,7 +142,8 @@ def test_e_stop_from_the_keyboard_refuses_motion_until_released(page, api):
     expect(page.locator("#estop-state")).to_have_text("ENGAGED")
     assert api.get("/api/robot/state").json()["estop_engaged"] is True
     assert api.post("/api/robot/jog", json={"dz": 0.01}).status_code == 409
-    expect(page.locator("#messages .message.pinned")).to_contain_text("Emergency stop engaged")  # pinned on top
+    # pinned on top
+    expect(page.locator("#messages .message.pinned")).to_contain_text("Emergency stop engaged")
     page.keyboard.press("r")  # a jog now is refused, and the page says why (under the pinned one)
     expect(page.locator("#messages-list .message.error").first).to_contain_text("emergency stop")
     expect(page.locator("#messages-list .message.error").first).not_to_contain_text("/api/")

@@ -124,7 +124,8 @@ def test_the_e_stop_stays_in_sight_at_1024x768_beside_two_columns(page, lab, pic
     expect(page.locator("#estop-banner")).to_be_hidden()
 
 
-def test_the_e_stop_says_it_cannot_work_while_the_server_is_unreachable(browser, live_server_factory, screenshots):
+def test_the_e_stop_says_it_cannot_work_while_the_server_is_unreachable(browser, live_server_factory,
+                                                                       screenshots):
     from server.process import ServerProcess
     from tests.ui.conftest import Console
 

@@ -63,7 +63,8 @@ def test_the_scene_panel_and_moving_follow_a_replay(page, lab, pick_and_place):
         seen.append(page.locator("#moving").text_content())
         time.sleep(0.1)
     expect(status).to_contain_text("succeeded", timeout=REPLAY_TIMEOUT_MS)
-    assert seen and seen.count("no") <= 1, f"'moving: no' while the replay ran: {seen.count('no')} of {len(seen)}"
+    stills = seen.count("no")
+    assert seen and stills <= 1, f"'moving: no' while the replay ran: {stills} of {len(seen)}"
     lab.wait_until(lab.lego_in_bin, timeout=5, what="the lego in the bin")
     after = lab.scene_object("lego")["center"]
     expect(lego).to_contain_text(f"({after[0]:.2f}, {after[1]:.2f})", timeout=5000)  # no reload, no click

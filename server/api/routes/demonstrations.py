@@ -214,7 +214,8 @@ def undo_history(demonstration_id: int, session: SessionDep) -> UndoHistoryOut:
 
 
 @router.post("/{demonstration_id}/undo", response_model=UndoneOut,
-             responses={**NOT_FOUND, 409: {"description": "nothing to undo, or it cannot be undone any more"}})
+             responses={**NOT_FOUND,
+                        409: {"description": "nothing to undo, or it cannot be undone any more"}})
 def undo_last_edit(demonstration_id: int, session: SessionDep, request: Request) -> UndoneOut:
     """Undo the newest step edit: a deleted step comes back (with its examples and frames), a
     re-recorded one gets its old pose and frame, a moved one its old place, an added example
