@@ -554,7 +554,8 @@ def step_record(session: Session, demonstration_id: int, step_id: int) -> dict[s
     with _transaction(session):
         _demonstration(session, demonstration_id)
         step = _step(session, demonstration_id, step_id)
-        examples = list(session.scalars(select(Example).where(Example.step_id == step.id).order_by(Example.id)))
+        examples = list(session.scalars(select(Example).where(Example.step_id == step.id)
+                                        .order_by(Example.id)))
         frame_ids = {step.frame_id} | {e.frame_id for e in examples}
         stored = {}
         for frame_id in frame_ids - {None}:
@@ -565,9 +566,11 @@ def step_record(session: Session, demonstration_id: int, step_id: int) -> dict[s
             "step_id": step.id, "position": step.position, "action": step.action,
             "ee_position": list(step.ee_position), "ee_orientation": list(step.ee_orientation),
             "joint_positions": list(step.joint_positions), "gripper_width": step.gripper_width,
-            "controller": step.controller, "frame_id": step.frame_id, "wants_example": bool(step.wants_example),
+            "controller": step.controller, "frame_id": step.frame_id,
+            "wants_example": bool(step.wants_example),
             "examples": [{"frame_id": e.frame_id, "ee_position": list(e.ee_position),
-                          "ee_orientation": list(e.ee_orientation), "joint_positions": list(e.joint_positions)}
+                          "ee_orientation": list(e.ee_orientation),
+                          "joint_positions": list(e.joint_positions)}
                          for e in examples],
             "frames": stored,
         }
@@ -593,7 +596,8 @@ def restore_step(session: Session, demonstration_id: int, record: Mapping[str, A
         step = Step(demonstration_id=demonstration_id, position=position, action=record["action"],
                     ee_position=record["ee_position"], ee_orientation=record["ee_orientation"],
                     joint_positions=record["joint_positions"], gripper_width=record["gripper_width"],
-                    controller=record["controller"], frame_id=_frame_back(session, record, record["frame_id"]),
+                    controller=record["controller"],
+                    frame_id=_frame_back(session, record, record["frame_id"]),
                     wants_example=record["wants_example"])
         _insert_step(session, step)
         for example in record["examples"]:
