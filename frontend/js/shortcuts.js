@@ -34,7 +34,7 @@ export const SHORTCUTS = [
   { action: "stop", keys: [" "], label: "Stop the replay (or any motion)", global: true },
   { action: "estop", keys: ["Escape"], label: "Emergency stop (also closes an open dialog)", global: true },
   { action: "undo", keys: ["u"], label: "Undo the last change to the steps (delete, re-record, move, add an example)" },
-  { action: "scene-randomise", keys: ["z"], label: "Put the chosen scene object at a random pose" },
+  { action: "scene-randomise", keys: ["z"], label: "Put the open demonstration's object at a random pose (in view of its hover pose)" },
   { action: "new-demo", keys: ["n"], label: "New demonstration (type its name, Enter)" },
   { action: "help", keys: ["?"], label: "Show / hide this help" },
 ];

@@ -3,6 +3,7 @@ step, in a real browser (a tiny model is trained through the API)."""
 
 from __future__ import annotations
 
+import pytest
 from playwright.sync_api import expect
 
 TRAINING_TIMEOUT_MS = 180_000
@@ -83,3 +84,21 @@ def test_heat_map_overlay_and_training_panel_of_a_pick_step(page, lab, pick_and_
     assert newest["id"] > run["id"]
     lab.ok(lab.api.post(f"/api/training-runs/{newest['id']}/cancel"))
     expect(status).to_contain_text(f"Run {newest['id']}: cancelled")
+
+
+def test_z_moves_the_open_demonstrations_object_and_keeps_it_in_view(page, lab, pick_and_place):
+    lab.reset()
+    lab.open_demo(page, pick_and_place["name"])
+    grasp = pick_and_place["steps"][1]["ee_position"]
+    others = {o["name"]: o["center"] for o in lab.ok(lab.api.get("/api/scene/objects")) if o["name"] != "lego"}
+    expect(page.locator("#scene-object")).to_have_value("lego")  # the demonstration's own object
+    for _ in range(4):
+        before = lab.scene_object("lego")
+        page.keyboard.press("z")
+        lab.wait_until(lambda: lab.scene_object("lego")["center"] != before["center"], what="the lego to move")
+        x, y, _ = lab.scene_object("lego")["center"]
+        assert abs(x - grasp[0]) < 0.05 and abs(y - grasp[1]) < 0.05, "out of the hover pose's view"
+    for name, center in others.items():  # the others stay where they were
+        assert lab.scene_object(name)["center"] == pytest.approx(center, abs=1e-3), name
+    expect(page.locator("#messages")).to_contain_text("in view of the hover pose")
+    lab.reset()
