@@ -125,6 +125,7 @@ function toggleHeatmap() {
   else {
     heatmapLoop += 1;
     $("#heatmap").hidden = true;
+    $("#heatmap-legend").hidden = true;
     $("#heatmap-note").textContent = "";
   }
 }
@@ -142,6 +143,7 @@ async function refreshHeatmap(current) {
   const overlay = $("#heatmap");
   if (step?.action !== "pick") {
     overlay.hidden = true;
+    $("#heatmap-legend").hidden = true;
     note.textContent = "Select a pick step to see its heat map.";
     return HEATMAP_RETRY_MS;
   }
@@ -155,6 +157,7 @@ async function refreshHeatmap(current) {
     checkpointOf.iteration = run?.checkpoint_iteration ?? null;
     if (checkpointOf.iteration == null) {
       overlay.hidden = true;
+    $("#heatmap-legend").hidden = true;
       note.textContent = !run || ["failed", "cancelled"].includes(run.status)
         ? `No heat map: ${stepName(step)} has no trained weights yet (press T to train it).`
         : `No heat map yet: ${stepName(step)} is training; it shows with the first checkpoint.`;
@@ -167,6 +170,7 @@ async function refreshHeatmap(current) {
     if (!current()) return 0;
     showBlob(overlay, blob);
     overlay.hidden = false;
+    $("#heatmap-legend").hidden = false;
     note.textContent = `Heat map of ${stepName(step)}: run ${headers.get("x-training-run")}, ` +
       `iteration ${headers.get("x-checkpoint-iteration")}`;
     return HEATMAP_MS;
@@ -174,6 +178,7 @@ async function refreshHeatmap(current) {
     if (!current()) return 0;
     checkpointOf.iteration = null; // ask the training again before the next try
     overlay.hidden = true;
+    $("#heatmap-legend").hidden = true;
     note.textContent = `No heat map: ${error.message}`;
     return HEATMAP_RETRY_MS;
   }

@@ -411,6 +411,7 @@ class SmartGraspController(Controller):
         started = robot.get_state().time
         state = robot.get_state()
         if np.linalg.norm(np.subtract(state.ee_pose.position, hover.position)) > 0.01:
+            context.emit({"type": "phase", "phase": "moving to the hover pose"})
             moved = robot.move_to_pose(hover, context.speed)  # e.g. a pick step replayed on its own
             if not moved.completed:
                 return finish_step(context, self.name, moved)
@@ -426,6 +427,7 @@ class SmartGraspController(Controller):
                                   error=search.get("error"), details=details)
             now = robot.get_state().ee_pose
             target = relative_target(hover, step.pose, now)
+            context.emit({"type": "phase", "phase": "checking the space under the hand"})
             clearance = self._clearance(context, now, target)
             details["clearance"] = clearance
             if clearance is None or not clearance["blocked"]:
@@ -439,6 +441,8 @@ class SmartGraspController(Controller):
             return StepResult(Outcome.FAILED, self.name, robot.get_state().time - started,
                               error=f"every place the servo found ({len(avoid)}) stands too tall for the "
                                     "demonstrated grasp: the palm would land on it", details=details)
+        # the phases go out as controller events, for the operator's program pointer
+        context.emit({"type": "phase", "phase": "coming down to the grasp and closing the gripper"})
         approach = robot.move_to_pose(target, context.speed)
         result = finish_step(context, self.name, approach)
         details["search_and_grasp_s"] = robot.get_state().time - started

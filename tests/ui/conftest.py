@@ -119,6 +119,13 @@ class Lab:
     def wait_still(self, timeout: float = 30.0) -> None:
         self.wait_until(lambda: not self.state()["moving"], timeout, "the robot to stand still")
 
+    def end_replays(self) -> None:
+        """Stop every replay still running or paused (one an earlier test left, say)."""
+        for run in self.ok(self.api.get("/api/replays?limit=200"))["items"]:
+            if run["status"] in ("running", "paused"):
+                self.api.post(f"/api/replays/{run['id']}/stop")
+        self.api.post("/api/robot/stop")
+
     def reset(self) -> None:
         """E-stop released, gripper open, robot at home, the default scene."""
         self.api.post("/api/robot/estop/clear")

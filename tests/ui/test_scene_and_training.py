@@ -72,9 +72,14 @@ def test_heat_map_overlay_and_training_panel_of_a_pick_step(page, lab, pick_and_
     expect(page.locator("[data-testid=training-metrics]")).to_contain_text("angle error")
     expect(note).to_contain_text(f"Heat map of step 2 (pick): run {run['id']}", timeout=30_000)
     lab.wait_until(lambda: loaded(page, "#heatmap"), what="the heat-map overlay")
+    legend = page.locator("[data-testid=heatmap-legend]")
+    expect(legend).to_be_visible()
+    expect(legend).to_contain_text("good grasp")
+    expect(legend).to_contain_text("best grasp")
     page.screenshot(path=screenshots / "41-heat-map-and-training.png")
     page.keyboard.press("h")
     expect(page.locator("#heatmap")).to_be_hidden()
+    expect(legend).to_be_hidden()
     expect(toggle).to_have_attribute("aria-pressed", "false")
 
     # Retrain ("t"): a new run (the default config, cancelled here at once) shows up.

@@ -49,6 +49,7 @@ def test_a_replay_without_error_shows_no_null_and_resume_is_readable(page, lab, 
 
 
 def test_the_scene_panel_and_moving_follow_a_replay(page, lab, pick_and_place):
+    lab.end_replays()
     lab.reset()
     lab.open_demo(page, pick_and_place["name"])
     before = lab.scene_object("lego")["center"]
@@ -84,6 +85,7 @@ def test_the_fps_badge_never_shows_more_frames_than_the_camera_sends(page, lab):
 def test_the_replay_panel_shows_the_open_demonstrations_runs_only(page, lab, pick_and_place):
     other = lab.ok(lab.api.post(f"/api/demonstrations/{pick_and_place['id']}/duplicate",
                                 json={"name": "never replayed"}), 201)
+    lab.end_replays()
     lab.reset()
     lab.open_demo(page, pick_and_place["name"])
     page.locator("#steps li.step").nth(0).locator("button[data-action=replay-step]").click()
