@@ -61,6 +61,7 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     page.keyboard.press("Enter")
     status = page.locator("[data-testid=run-status]")
     expect(status).to_contain_text("running")
+    expect(page.locator("#steps li.step.running [data-testid=step-pointer]")).to_have_count(1)  # the pointer
     page.screenshot(path=screenshots / "03-replaying.png")
     expect(status).to_contain_text("succeeded", timeout=90_000)
     expect(status).to_contain_text("4 of 4 steps")
@@ -69,6 +70,9 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     expect(rows.locator("td:nth-child(4)")).to_have_text(["succeeded"] * 4)
     expect(page.locator("#messages")).to_contain_text(re.compile(r"Replay \d+ succeeded"))
     wait_until(lab.lego_in_bin, timeout=5, what="the lego in the bin")
+    expect(page.locator("#steps li.step.running")).to_have_count(0)
+    expect(page.locator("[data-testid=replay-stats]")).to_contain_text("1 of 1 full replays succeeded")
+    expect(page.locator("#replay-history li")).to_have_count(1)
     page.screenshot(path=screenshots / "04-replayed.png")
 
 

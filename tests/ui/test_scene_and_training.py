@@ -70,6 +70,11 @@ def test_heat_map_overlay_and_training_panel_of_a_pick_step(page, lab, pick_and_
     expect(status).to_contain_text(f"iteration {iterations} of {iterations}, loss ")
     expect(page.locator("#training-progress")).to_have_js_property("value", iterations)
     expect(page.locator("[data-testid=training-metrics]")).to_contain_text("angle error")
+    badge = page.locator(f"#steps li.step[data-id='{pick['id']}'] [data-testid=training-badge]")
+    expect(badge).to_have_text("trained")  # on the step in the list too
+    expect(page.locator("[data-testid=training-curve]")).to_be_visible()  # the loss curve
+    expect(page.locator("[data-testid=training-clock]")).to_contain_text("elapsed")
+    expect(page.locator("#training-cancel")).to_be_hidden()
     expect(note).to_contain_text(f"Heat map of step 2 (pick): run {run['id']}", timeout=30_000)
     lab.wait_until(lambda: loaded(page, "#heatmap"), what="the heat-map overlay")
     legend = page.locator("[data-testid=heatmap-legend]")
@@ -87,8 +92,13 @@ def test_heat_map_overlay_and_training_panel_of_a_pick_step(page, lab, pick_and_
     expect(status).not_to_contain_text(f"Run {run['id']}:")
     newest = lab.ok(lab.api.get(f"/api/training-runs?step_id={pick['id']}&limit=1"))["items"][0]
     assert newest["id"] > run["id"]
-    lab.ok(lab.api.post(f"/api/training-runs/{newest['id']}/cancel"))
+    expect(badge).not_to_have_text("trained")
+    cancel = page.locator("#training-cancel")
+    expect(cancel).to_be_visible()
+    cancel.click()  # the page's own Cancel
     expect(status).to_contain_text(f"Run {newest['id']}: cancelled")
+    expect(badge).to_have_text("cancelled")
+    assert lab.ok(lab.api.get(f"/api/training-runs/{newest['id']}"))["status"] == "cancelled"
 
 
 def test_z_moves_the_open_demonstrations_object_and_keeps_it_in_view(page, lab, pick_and_place):
