@@ -10,6 +10,7 @@ import { on, store } from "./store.js";
 
 const YAW_STEP = 0.1; // radians per jog
 const STALE_AFTER_MS = 2000; // no robot state for this long: not live
+const LOADED_AT = performance.now();
 const HOLD_AFTER_MS = 300; // a key or button held this long keeps jogging until it is released
 const HOLD_CHUNK = 0.03; // metres (or HOLD_CHUNK_YAW radians) per jog while held: cut short on release
 const HOLD_CHUNK_YAW = 0.25;
@@ -33,7 +34,8 @@ const robot = {
 function estopUnavailable() {
   if (tokenNeeded()) return "API token needed";
   const fresh = robot.state && performance.now() - robot.at < STALE_AFTER_MS;
-  if (!store.reachable || (!store.socketLive && !fresh)) return "server unreachable";
+  const starting = performance.now() - LOADED_AT < STALE_AFTER_MS; // the socket is still opening
+  if (!store.reachable || (!store.socketLive && !fresh && !starting)) return "server unreachable";
   return "";
 }
 
@@ -174,7 +176,7 @@ async function retract() {
   const state = robot.state ?? await attempt("Could not read the robot", () => get("/api/robot/state"));
   if (!state) return;
   robot.limits ??= await attempt("Could not read the robot's limits", () => get("/api/robot/limits"));
-  const top = (robot.limits?.workspace_upper?.[2] ?? 1) - 0.01;
+  const top = (robot.limits?.workspace?.upper?.[2] ?? 1) - 0.01;
   const [x, y, z] = state.ee_pose.position;
   if (z >= top - 0.005) {
     say("The gripper is already at the top of the workspace.");

@@ -273,6 +273,8 @@ export function installTraining() {
     }
   });
   for (const type of ["training.queued", "training.progress", "training.finished", "training.started"]) on(type, onTraining);
+  // The events carry the newest loss only: once a run ends, its whole loss curve is read.
+  on("training.finished", (data) => { if (data.step_id === step?.id) loadRun(); });
   on("training.cancelled", (data) => onTraining({ ...data, status: "cancelled" }));
   setInterval(poll, POLL_MS);
   setInterval(() => { if (ACTIVE.includes(latest?.status)) renderClock(); }, 1000);

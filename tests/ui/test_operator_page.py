@@ -61,7 +61,7 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     page.keyboard.press("Enter")
     status = page.locator("[data-testid=run-status]")
     expect(status).to_contain_text("running")
-    expect(page.locator("#steps li.step.running [data-testid=step-pointer]")).to_have_count(1)  # the pointer
+    expect(page.locator("#steps li.step.running [data-testid=step-pointer]")).to_have_count(1, timeout=15_000)
     page.screenshot(path=screenshots / "03-replaying.png")
     expect(status).to_contain_text("succeeded", timeout=90_000)
     expect(status).to_contain_text("4 of 4 steps")

@@ -27,7 +27,9 @@ def test_e_stop_from_the_keyboard_during_a_replay_stops_the_arm(page, lab, pick_
     page.keyboard.press("Escape")
     expect(status).to_contain_text("stopped")
     expect(page.locator("#estop-banner")).to_be_visible()
-    run = lab.replays(pick_and_place["id"])[0]
+    # the page hears of the end from the events, a moment before the run's row says so
+    run = lab.wait_until(lambda: (r := lab.replays(pick_and_place["id"])[0])["status"] != "running" and r,
+                         timeout=10, what="the run's row to end")
     assert run["status"] == "stopped" and len(run["results"]) < 4, run
     state = lab.state()
     assert state["estop_engaged"] is True and state["moving"] is False

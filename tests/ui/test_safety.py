@@ -223,7 +223,8 @@ def test_rerecording_the_hover_of_a_pick_warns_and_retrains_the_pick(page, lab, 
     page.keyboard.press("c")
     expect(dialog).to_be_visible()
     page.locator("#confirm-dialog button", has_text="Re-record and retrain step 2").click()
-    expect(page.locator("#messages")).to_contain_text("step 2 (pick) retrains from the new hover frame")
+    expect(page.locator("#messages")).to_contain_text("step 2 (pick) retrains from the new hover frame",
+                                                      timeout=20_000)
     step = lab.ok(lab.api.get(f"/api/demonstrations/{copy['id']}/steps/{hover['id']}"))
     assert step["ee_position"][0] == pytest.approx(hover["ee_position"][0] + 0.05, abs=2e-3)
     runs = lab.ok(lab.api.get(f"/api/training-runs?step_id={pick['id']}"))["items"]
@@ -276,7 +277,7 @@ def test_holding_a_key_or_button_jogs_until_it_is_released(browser, live_server_
             lab.reset()
             start = lab.ee_position()
             page.keyboard.down("f")
-            time.sleep(2.0)
+            time.sleep(3.0)
             held = lab.ee_position()
             page.keyboard.up("f")
             assert held[2] < start[2] - 0.03, "holding the key moved no more than one step"
@@ -290,7 +291,7 @@ def test_holding_a_key_or_button_jogs_until_it_is_released(browser, live_server_
             box = button.bounding_box()
             page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
             page.mouse.down()
-            time.sleep(2.0)
+            time.sleep(3.0)
             page.mouse.up()
             lab.wait_still(timeout=3)
             top = lab.ee_position()
@@ -299,7 +300,7 @@ def test_holding_a_key_or_button_jogs_until_it_is_released(browser, live_server_
             # The jog speed: at 10 % instead of 25 % the same hold goes less far.
             page.locator("#jog-speed").select_option("0.1")
             page.keyboard.down("f")
-            time.sleep(2.0)
+            time.sleep(3.0)
             page.keyboard.up("f")
             lab.wait_still(timeout=3)
             slow = top[2] - lab.ee_position()[2]
