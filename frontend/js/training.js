@@ -149,8 +149,9 @@ async function cancel() {
 function renderCurve() {
   const svg = $("#training-curve");
   const curve = (latest?.curve ?? []).filter((v) => v != null && Number.isFinite(v));
-  svg.hidden = curve.length < 2;
-  if (svg.hidden) return;
+  const none = curve.length < 2;
+  svg.toggleAttribute("hidden", none); // an SVG element has no hidden property
+  if (none) return;
   const total = Math.max(latest.total || curve.length, curve.length);
   const top = Math.max(...curve);
   const bottom = Math.min(0, ...curve);
