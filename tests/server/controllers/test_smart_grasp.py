@@ -132,7 +132,8 @@ def test_a_pick_step_without_a_model_falls_back_to_cartesian_and_says_so(cell):
     result = controller.execute(StepContext(robot=cell.robot, step=steps[1], steps=steps))
     assert result.controller == "cartesian"
     assert result.details["fallback_from"] == "smart_grasp"
-    assert f"pick step {pick_id} has no trained model" in result.details["fallback_reason"]
+    # numbered as the operator's step list numbers it, from 1 (not by its database id)
+    assert f"pick step {steps[1].index + 1} has no trained model" in result.details["fallback_reason"]
 
 
 def test_the_live_view_shows_the_last_servo_iteration(cell):
