@@ -188,7 +188,8 @@ async function retract() {
 }
 
 async function toggleGripper() {
-  const state = robot.state ?? await attempt("Could not read the robot", () => get("/api/robot/state"));
+  // the state as it is now, not the last one the events brought (a close may have just ended)
+  const state = await attempt("Could not read the robot", () => get("/api/robot/state"));
   if (!state) return;
   const action = state.gripper_width > 0.04 ? "close" : "open";
   const motion = await attempt(`Could not ${action} the gripper`, () => post("/api/robot/gripper", { action }));

@@ -51,8 +51,6 @@ DEFAULT_GUIDE_SPEED = 0.25
 DEMONSTRATION_POLL_S = 0.5
 """How often the shown demonstration is checked for edits (one small query)."""
 IDLE_PERIOD_S = 0.5
-SCENE_POLL_S = 0.2
-"""How often the objects' poses are read for the view (they move when the robot carries them)."""
 TABLE_SIZE = (1.0, 1.4)  # metres, x and y, around TABLE_POSITION (pybullet_data's table/table.urdf)
 BIN_SIZE = (0.31, 0.31, 0.05)  # tray/traybox.urdf at the scene's scale of 0.5
 """How often the scene is updated while no client is connected."""
@@ -121,9 +119,6 @@ class Viewer:
         self._steps: list[dict] = []
         self._step_handles: list[tuple[Any, Any]] = []
         self._next_demo_poll = 0.0
-        # the table, the bin and the objects (a simulated scene only)
-        self._object_handles: dict[str, Any] = {}
-        self._next_scene_poll = 0.0
         # the robot
         self._model = panda_model()
         self._links: dict[str, Any] = {}
@@ -233,13 +228,17 @@ class Viewer:
         scene.add_line_segments("/workspace", _box_edges(workspace.lower, workspace.upper),
                                 colors=(120, 160, 230), thickness=1.5, thickness_units="screen")
         if callable(getattr(self.robot_service.robot, "list_objects", None)):
+            # outlines, not surfaces: a PC without a GPU draws the view in software, and a table
+            # filling the view slows every frame
             (tx, ty, _), (sx, sy) = TABLE_POSITION, TABLE_SIZE
-            scene.add_box("/table", color=(196, 170, 130), dimensions=(sx, sy, 0.02),
-                          position=(tx, ty, TABLE_TOP - 0.01))
-            bx, by, bz = BIN_POSITION
-            scene.add_box("/bin", color=(90, 110, 140), dimensions=BIN_SIZE, wireframe=True,
-                          position=(bx, by, bz + BIN_SIZE[2] / 2))
-            scene.add_frame("/objects", show_axes=False)
+            table = _box_edges((tx - sx / 2, ty - sy / 2, TABLE_TOP - 0.02),
+                               (tx + sx / 2, ty + sy / 2, TABLE_TOP))
+            scene.add_line_segments("/table", table, colors=(150, 120, 80), thickness=2.0,
+                                    thickness_units="screen")
+            (bx, by, bz), (wx, wy, wz) = BIN_POSITION, BIN_SIZE
+            tray = _box_edges((bx - wx / 2, by - wy / 2, bz), (bx + wx / 2, by + wy / 2, bz + wz))
+            scene.add_line_segments("/bin", tray, colors=(60, 90, 160), thickness=2.0,
+                                    thickness_units="screen")
         scene.add_frame("/robot", show_axes=False)
         for link, visuals in self._model.visuals.items():
             if visuals:
@@ -310,9 +309,6 @@ class Viewer:
         if self.gizmo is not None and not self._dragging and not self._guiding:
             self._place_gizmo(state)
         self._trace_replay()
-        if time.monotonic() >= self._next_scene_poll:
-            self._next_scene_poll = time.monotonic() + SCENE_POLL_S
-            self._draw_objects()
         if time.monotonic() >= self._next_demo_poll:
             self._next_demo_poll = time.monotonic() + DEMONSTRATION_POLL_S
             self._refresh_demonstration()
@@ -330,26 +326,6 @@ class Viewer:
             self.ee_frame.position = state.ee_pose.position
             self.ee_frame.wxyz = xyzw_to_wxyz(state.ee_pose.orientation)
         self._last_drawn = values
-
-    def _draw_objects(self) -> None:
-        """The scene's objects as boxes of their size at their live poses (added, moved, removed
-        as the scene changes)."""
-        list_objects = getattr(self.robot_service.robot, "list_objects", None)
-        if not callable(list_objects):
-            return
-        objects = {o.name: o for o in list_objects()}
-        scene = self._server.scene
-        with self._server.atomic():
-            for name in set(self._object_handles) - set(objects):
-                self._object_handles.pop(name).remove()
-            for name, info in objects.items():
-                handle = self._object_handles.get(name)
-                if handle is None:
-                    handle = scene.add_box(f"/objects/{name}", color=(230, 120, 40),
-                                           dimensions=tuple(max(0.005, v) for v in info.size))
-                    self._object_handles[name] = handle
-                handle.position = info.center
-                handle.wxyz = xyzw_to_wxyz(info.pose.orientation)
 
     def _place_gizmo(self, state: RobotState) -> None:
         position = np.asarray(state.ee_pose.position, float)
@@ -549,8 +525,6 @@ class Viewer:
             "ee": {"position": tuple(map(float, self.ee_frame.position)),
                    "wxyz": tuple(map(float, self.ee_frame.wxyz))},
             "links": {link: tuple(map(float, handle.position)) for link, handle in self._links.items()},
-            "objects": {name: tuple(map(float, handle.position))
-                        for name, handle in self._object_handles.items()},
             "meshes_loaded": self._meshes_loaded,
             "meshes": list(self._meshes),
             "demonstration_id": self.shown_demonstration,

@@ -154,22 +154,6 @@ def test_each_step_of_the_open_demonstration_is_a_labelled_frame(viewer_app, vie
     assert client.put("/api/viewer/demonstration", json={"demonstration_id": 2**31 - 1}).status_code == 404
 
 
-def test_the_view_shows_the_scenes_objects_at_their_live_poses(viewer_app, viewer):
-    _, client, _ = viewer_app
-    assert client.post("/api/scene/reset", json={"preset": "default"}).status_code == 200
-    objects = {o["name"]: o["center"] for o in client.get("/api/scene/objects").json()}
-    shown = wait_for(lambda: (s := viewer.snapshot()["objects"]) and set(s) == set(objects) and s, 10,
-                     "the objects in the view")
-    for name, center in objects.items():
-        np.testing.assert_allclose(shown[name], center, atol=2 * MM)
-    moved = client.put("/api/scene/objects/lego/pose", json={"position": [0.45, 0.2], "yaw": 0.5}).json()
-    wait_for(lambda: np.linalg.norm(np.subtract(viewer.snapshot()["objects"]["lego"][:2], moved["center"][:2]))
-             < 2 * MM, 10, "the lego to move in the view")  # (and settle on the table)
-    assert client.delete("/api/scene/objects/lego").status_code == 204
-    wait_for(lambda: "lego" not in viewer.snapshot()["objects"], 10, "the lego to leave the view")
-    assert client.post("/api/scene/reset", json={"preset": "default"}).status_code == 200
-
-
 def test_the_path_of_the_last_replay_is_drawn(viewer_app, viewer):
     _, client, _ = viewer_app
     demo = client.post("/api/demonstrations", json={"name": "viewer replay"}).json()
