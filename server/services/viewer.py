@@ -47,6 +47,7 @@ from server.services.events import EventBus
 from server.services.panda_model import matrix_to_wxyz, mesh_glb, panda_model
 from server.services.robot import EStopEngaged, RobotService
 from sim_backend.robot import MotionRefused, RobotBusy, RobotError, RobotState
+from sim_backend.scene import BIN_POSITION, TABLE_POSITION, TABLE_TOP
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +57,8 @@ DEFAULT_GUIDE_SPEED = 0.25
 DEMONSTRATION_POLL_S = 0.5
 """How often the shown demonstration is checked for edits (one small query)."""
 IDLE_PERIOD_S = 0.5
+TABLE_SIZE = (1.0, 1.4)  # metres, x and y, around TABLE_POSITION (pybullet_data's table/table.urdf)
+BIN_SIZE = (0.31, 0.31, 0.05)  # tray/traybox.urdf at the scene's scale of 0.5
 """How often the scene is updated while no client is connected."""
 PATH_SPACING = 0.002
 """Replay path samples closer than this to the previous one are left out (metres)."""
@@ -240,6 +243,18 @@ class Viewer:
         workspace = self.robot_service.workspace
         scene.add_line_segments("/workspace", _box_edges(workspace.lower, workspace.upper),
                                 colors=(120, 160, 230), thickness=1.5, thickness_units="screen")
+        if callable(getattr(self.robot_service.robot, "list_objects", None)):
+            # outlines, not surfaces: a PC without a GPU draws the view in software, and a table
+            # filling the view slows every frame
+            (tx, ty, _), (sx, sy) = TABLE_POSITION, TABLE_SIZE
+            table = _box_edges((tx - sx / 2, ty - sy / 2, TABLE_TOP - 0.02),
+                               (tx + sx / 2, ty + sy / 2, TABLE_TOP))
+            scene.add_line_segments("/table", table, colors=(150, 120, 80), thickness=2.0,
+                                    thickness_units="screen")
+            (bx, by, bz), (wx, wy, wz) = BIN_POSITION, BIN_SIZE
+            tray = _box_edges((bx - wx / 2, by - wy / 2, bz), (bx + wx / 2, by + wy / 2, bz + wz))
+            scene.add_line_segments("/bin", tray, colors=(60, 90, 160), thickness=2.0,
+                                    thickness_units="screen")
         scene.add_frame("/robot", show_axes=False)
         for link, visuals in self._model.visuals.items():
             if visuals:

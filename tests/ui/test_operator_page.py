@@ -62,6 +62,7 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     page.keyboard.press("Enter")
     status = page.locator("[data-testid=run-status]")
     expect(status).to_contain_text("running")
+    expect(page.locator("#steps li.step.running [data-testid=step-pointer]")).to_have_count(1, timeout=15_000)
     page.screenshot(path=screenshots / "03-replaying.png")
     expect(status).to_contain_text("succeeded", timeout=90_000)
     expect(status).to_contain_text("4 of 4 steps")
@@ -70,6 +71,9 @@ def test_keyboard_only_workflow_records_replays_and_shows_the_outcome(page, api,
     expect(rows.locator("td:nth-child(4)")).to_have_text(["succeeded"] * 4)
     expect(page.locator("#messages")).to_contain_text(re.compile(r"Replay \d+ succeeded"))
     wait_until(lab.lego_in_bin, timeout=5, what="the lego in the bin")
+    expect(page.locator("#steps li.step.running")).to_have_count(0)
+    expect(page.locator("[data-testid=replay-stats]")).to_contain_text("1 of 1 full replays succeeded")
+    expect(page.locator("#replay-history li")).to_have_count(1)
     page.screenshot(path=screenshots / "04-replayed.png")
 
 
@@ -104,7 +108,8 @@ def test_a_refused_action_shows_the_servers_message(page, lab, screenshots):
     page.keyboard.press("p")  # a pick needs a hover step before it: 422
     message = page.locator("#messages .message.error")
     expect(message).to_contain_text("a pick step needs a step before it")
-    expect(message).to_contain_text("422")
+    expect(message).not_to_contain_text("422")  # an operator's words: no status codes, no variable names
+    expect(message).not_to_contain_text("p_hover")
     expect(page.locator("#steps li.step")).to_have_count(0)
     page.screenshot(path=screenshots / "06-refused.png")
 
@@ -128,6 +133,7 @@ def test_buttons_record_edit_and_delete(page, api, lab):
     expect(page.locator("#messages .message.error").first).to_contain_text("only runs pick steps")
     expect(select).to_have_value("cartesian")
     step.locator("button", has_text="Delete").click()
+    page.locator("#confirm-dialog button", has_text="Delete step 1").click()  # asked first
     expect(step).to_have_count(0)
     page.once("dialog", lambda dialog: dialog.accept())
     page.locator("#demos li.open button", has_text="Delete").click()
@@ -143,12 +149,16 @@ def test_e_stop_from_the_keyboard_refuses_motion_until_released(page, api):
     expect(page.locator("#estop-state")).to_have_text("ENGAGED")
     assert api.get("/api/robot/state").json()["estop_engaged"] is True
     assert api.post("/api/robot/jog", json={"dz": 0.01}).status_code == 409
-    page.keyboard.press("r")  # a jog now is refused, and the page says why
-    expect(page.locator("#messages .message.error").first).to_contain_text("emergency stop")
+    # pinned on top
+    expect(page.locator("#messages .message.pinned")).to_contain_text("Emergency stop engaged")
+    page.keyboard.press("r")  # a jog now is refused, and the page says why (under the pinned one)
+    expect(page.locator("#messages-list .message.error").first).to_contain_text("emergency stop")
+    expect(page.locator("#messages-list .message.error").first).not_to_contain_text("/api/")
     expect(page.locator("#estop-clear")).to_have_text("Release e-stop")
     page.locator("#estop-clear").click()
     expect(page.locator("#estop-banner")).to_be_hidden()
     expect(page.locator("#estop-state")).to_have_text("off")
+    expect(page.locator("#messages .message.pinned")).to_have_count(0)
     assert api.post("/api/robot/jog", json={"dz": 0.01}).status_code == 200
 
 

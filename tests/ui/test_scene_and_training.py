@@ -3,6 +3,7 @@ step, in a real browser (a tiny model is trained through the API)."""
 
 from __future__ import annotations
 
+import pytest
 from playwright.sync_api import expect
 
 TRAINING_TIMEOUT_MS = 180_000
@@ -70,11 +71,21 @@ def test_heat_map_overlay_and_training_panel_of_a_pick_step(page, lab, pick_and_
     expect(status).to_contain_text(f"iteration {iterations} of {iterations}, loss ")
     expect(page.locator("#training-progress")).to_have_js_property("value", iterations)
     expect(page.locator("[data-testid=training-metrics]")).to_contain_text("angle error")
+    badge = page.locator(f"#steps li.step[data-id='{pick['id']}'] [data-testid=training-badge]")
+    expect(badge).to_have_text("trained")  # on the step in the list too
+    expect(page.locator("[data-testid=training-curve]")).to_be_visible()  # the loss curve
+    expect(page.locator("[data-testid=training-clock]")).to_contain_text("elapsed")
+    expect(page.locator("#training-cancel")).to_be_hidden()
     expect(note).to_contain_text(f"Heat map of step 2 (pick): run {run['id']}", timeout=30_000)
     lab.wait_until(lambda: loaded(page, "#heatmap"), what="the heat-map overlay")
+    legend = page.locator("[data-testid=heatmap-legend]")
+    expect(legend).to_be_visible()
+    expect(legend).to_contain_text("good grasp")
+    expect(legend).to_contain_text("best grasp")
     page.screenshot(path=screenshots / "41-heat-map-and-training.png")
     page.keyboard.press("h")
     expect(page.locator("#heatmap")).to_be_hidden()
+    expect(legend).to_be_hidden()
     expect(toggle).to_have_attribute("aria-pressed", "false")
 
     # Retrain ("t"): a new run (the default config, cancelled here at once) shows up.
@@ -82,5 +93,30 @@ def test_heat_map_overlay_and_training_panel_of_a_pick_step(page, lab, pick_and_
     expect(status).not_to_contain_text(f"Run {run['id']}:")
     newest = lab.ok(lab.api.get(f"/api/training-runs?step_id={pick['id']}&limit=1"))["items"][0]
     assert newest["id"] > run["id"]
-    lab.ok(lab.api.post(f"/api/training-runs/{newest['id']}/cancel"))
+    expect(badge).not_to_have_text("trained")
+    cancel = page.locator("#training-cancel")
+    expect(cancel).to_be_visible()
+    cancel.click()  # the page's own Cancel
     expect(status).to_contain_text(f"Run {newest['id']}: cancelled")
+    expect(badge).to_have_text("cancelled")
+    assert lab.ok(lab.api.get(f"/api/training-runs/{newest['id']}"))["status"] == "cancelled"
+
+
+def test_z_moves_the_open_demonstrations_object_and_keeps_it_in_view(page, lab, pick_and_place):
+    lab.reset()
+    lab.open_demo(page, pick_and_place["name"])
+    grasp = pick_and_place["steps"][1]["ee_position"]
+    others = {o["name"]: o["center"] for o in lab.ok(lab.api.get("/api/scene/objects"))
+              if o["name"] != "lego"}
+    expect(page.locator("#scene-object")).to_have_value("lego")  # the demonstration's own object
+    for _ in range(4):
+        before = lab.scene_object("lego")
+        page.keyboard.press("z")
+        lab.wait_until(lambda: lab.scene_object("lego")["center"] != before["center"],  # noqa: B023 - polled now
+                       what="the lego to move")
+        x, y, _ = lab.scene_object("lego")["center"]
+        assert abs(x - grasp[0]) < 0.05 and abs(y - grasp[1]) < 0.05, "out of the hover pose's view"
+    for name, center in others.items():  # the others stay where they were
+        assert lab.scene_object(name)["center"] == pytest.approx(center, abs=1e-3), name
+    expect(page.locator("#messages")).to_contain_text("in view of the hover pose")
+    lab.reset()

@@ -3,6 +3,8 @@ up / down buttons; re-record a step; add an example to a pick step."""
 
 from __future__ import annotations
 
+import re
+
 import pytest
 from playwright.sync_api import expect
 
@@ -113,8 +115,32 @@ def test_a_steps_controller_choice_offers_the_controllers_the_server_lists(page,
     listed = lab.ok(lab.api.get("/api/controllers"))
     lab.open_demo(page, "controllers")
     options = page.locator("#steps li.step select.controller option")
-    expect(options).to_have_text(["default", *[c["name"] for c in listed]])
+    expect(options).to_have_text([re.compile(r"^default"), *[c["name"] for c in listed]])
     for controller in listed:
         option = page.locator(f"#steps li.step select.controller option[value='{controller['name']}']")
         expect(option).to_have_attribute("title", controller["description"])
     expect(page.locator("#steps li.step select.controller")).to_have_value("default")
+
+
+def test_delete_asks_first_and_undo_puts_the_step_back_even_after_a_reload(page, lab, pick_and_place):
+    copy = lab.ok(lab.api.post(f"/api/demonstrations/{pick_and_place['id']}/duplicate",
+                               json={"name": "undo on the page"}), 201)
+    last = copy["steps"][3]
+    lab.open_demo(page, "undo on the page")
+    items = page.locator("#steps li.step")
+    undo = page.locator("#undo-button")
+    expect(undo).to_be_disabled()
+    items.nth(3).locator("button[data-action=delete-step]").click()
+    page.locator("#confirm-dialog button", has_text="Delete step 4").click()
+    expect(items).to_have_count(3)
+    expect(undo).to_be_enabled()
+    expect(undo).to_have_attribute("title", "Undo: delete step 4 (place) (U)")
+
+    lab.open_demo(page, "undo on the page")  # a reload: the server kept the history
+    expect(page.locator("#undo-button")).to_be_enabled()
+    page.keyboard.press("u")
+    expect(items).to_have_count(4)
+    expect(page.locator("#messages")).to_contain_text("Undone: delete step 4 (place)")
+    steps = lab.ok(lab.api.get(f"/api/demonstrations/{copy['id']}"))["steps"]
+    assert steps[3]["action"] == "place" and steps[3]["ee_position"] == pytest.approx(last["ee_position"])
+    expect(page.locator("#undo-button")).to_be_disabled()

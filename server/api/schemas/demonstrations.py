@@ -26,7 +26,7 @@ from server.api.schemas.common import (
     no_control_characters_but_whitespace,
 )
 from server.core.vocabulary import CONTROLLER_NAMES, Action, GripperAction
-from server.db.models import Demonstration, Example, Step
+from server.db.models import Demonstration, Example, Step, StepEdit
 from server.geometry import QUATERNION_TOLERANCE
 
 FRAMES_URL = "/api/frames"
@@ -246,3 +246,27 @@ class ExampleOut(BaseModel):
 class AddedExampleOut(ExampleOut):
     training_run_id: int | None = Field(None, description="the training run queued for the step "
                                         "with this example (COBOT_AUTO_TRAIN), if any")
+
+
+# -- undo (/api/demonstrations/{id}/undo) ---------------------------------------------------------
+
+
+class StepEditOut(BaseModel):
+    id: int
+    kind: str = Field(description="delete | rerecord | move | example")
+    label: str = Field(description="what was done, e.g. 'delete step 3 (pick)'")
+    created_at: UtcDatetime
+
+    @classmethod
+    def from_row(cls, edit: StepEdit) -> StepEditOut:
+        return cls(id=edit.id, kind=edit.kind, label=edit.label, created_at=edit.created_at)
+
+
+class UndoHistoryOut(BaseModel):
+    items: list[StepEditOut] = Field(description="the changes that can be undone, newest first")
+
+
+class UndoneOut(BaseModel):
+    undone: StepEditOut
+    remaining: int = Field(description="changes that can still be undone")
+    demonstration: DemonstrationOut = Field(description="the demonstration after the undo")
