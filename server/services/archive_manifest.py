@@ -12,7 +12,6 @@ export of what an operator recorded must always import again.
 from __future__ import annotations
 
 import math
-import re
 from datetime import datetime
 from typing import Annotated
 
@@ -27,6 +26,7 @@ from pydantic import (
     model_validator,
 )
 
+from server.core.text import no_control_characters_but_whitespace
 from server.core.vocabulary import Action
 from server.db.models import as_utc
 from server.geometry import QUATERNION_TOLERANCE
@@ -49,15 +49,6 @@ MAX_GRIPPER_WIDTH = 2 * FINGER_MAX
 WORKSPACE = Workspace()
 
 SHA256_PATTERN = r"^[0-9a-f]{64}$"
-# Control characters other than tab and newlines are refused; PostgreSQL cannot store NUL at all.
-_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
-
-
-def _no_control_characters(value: str) -> str:
-    match = _CONTROL.search(value)
-    if match:
-        raise ValueError(f"contains the control character {match.group()!r}")
-    return value
 
 
 def _unit_quaternion(value: list[float]) -> list[float]:
@@ -139,9 +130,9 @@ class StepEntry(ManifestModel):
 
 class DemonstrationEntry(ManifestModel):
     name: Annotated[str, StringConstraints(min_length=1, max_length=MAX_NAME_LENGTH),
-                    AfterValidator(_no_control_characters)]
+                    AfterValidator(no_control_characters_but_whitespace)]
     description: Annotated[str, StringConstraints(max_length=MAX_DESCRIPTION_LENGTH),
-                           AfterValidator(_no_control_characters)]
+                           AfterValidator(no_control_characters_but_whitespace)]
     created_at: Timestamp
     updated_at: Timestamp
 

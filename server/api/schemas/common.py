@@ -7,12 +7,12 @@ field. Unknown fields are rejected too, so that a typo (``d_x``) never turns int
 
 from __future__ import annotations
 
-import re
 from datetime import datetime
 from typing import Annotated, Any, Generic, TypeVar
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat, StringConstraints
 
+from server.core.text import no_control_characters
 from server.db.models import as_utc
 from sim_backend.robot import MIN_SPEED, scaled_to_unit_length
 
@@ -25,25 +25,6 @@ Speed = Annotated[FiniteFloat, Field(ge=MIN_SPEED, le=1.0,
                                      description=f"in [{MIN_SPEED:g}, 1]: 1 is the robot's full speed")]
 UtcDatetime = Annotated[datetime, AfterValidator(as_utc)]
 """A timestamp of a response: always with its zone (UTC), as OpenAPI's date-time requires."""
-_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
-_CONTROL_BUT_WHITESPACE = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
-
-
-def no_control_characters(value: str) -> str:
-    """A name: one line of printable text (an archive could not carry it back otherwise)."""
-    match = _CONTROL.search(value)
-    if match:
-        raise ValueError(f"must not contain control characters (found {match.group()!r} at {match.start()})")
-    return value
-
-
-def no_control_characters_but_whitespace(value: str) -> str:
-    """A text: line breaks and tabs, but no other control characters."""
-    match = _CONTROL_BUT_WHITESPACE.search(value)
-    if match:
-        raise ValueError(f"must not contain control characters other than tab and line breaks "
-                         f"(found {match.group()!r} at {match.start()})")
-    return value
 
 
 def _path_segment(value: str) -> str:

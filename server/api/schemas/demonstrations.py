@@ -22,9 +22,8 @@ from server.api.schemas.common import (
     RequestModel,
     UtcDatetime,
     Vector3,
-    no_control_characters,
-    no_control_characters_but_whitespace,
 )
+from server.core.text import no_control_characters, no_control_characters_but_whitespace
 from server.core.vocabulary import CONTROLLER_NAMES, Action, GripperAction
 from server.db.models import Demonstration, Example, Step, StepEdit
 from server.geometry import QUATERNION_TOLERANCE
