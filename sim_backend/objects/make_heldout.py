@@ -79,11 +79,11 @@ def objects() -> dict[str, tuple[float, list[str]]]:
                   "grip2"),
             _part(("box", 0.045, 0.022, 0.012), (0.04, 0, 0.006), rgba=grey, name="jaws")]),
         "can": (0.2, [
-            _part(("cylinder", 0.029, 0.1), (0, 0, 0.05), rgba=(0.75, 0.75, 0.78, 1), name="can"),
-            _part(("cylinder", 0.0295, 0.05), (0, 0, 0.05), rgba=(0.8, 0.2, 0.2, 1), name="label"),
+            _part(("cylinder", 0.028, 0.1), (0, 0, 0.05), rgba=(0.75, 0.75, 0.78, 1), name="can"),
+            _part(("cylinder", 0.0285, 0.05), (0, 0, 0.05), rgba=(0.8, 0.2, 0.2, 1), name="label"),
             _part(("cylinder", 0.024, 0.002), (0, 0, 0.1005), rgba=grey, name="lid")]),
         "puck": (0.1, [
-            _part(("cylinder", 0.03, 0.022), (0, 0, 0.011), rgba=(0.2, 0.2, 0.25, 1), name="puck"),
+            _part(("cylinder", 0.028, 0.022), (0, 0, 0.011), rgba=(0.2, 0.2, 0.25, 1), name="puck"),
             _part(("cylinder", 0.018, 0.001), (0, 0, 0.0225), rgba=(0.9, 0.5, 0.1, 1), name="ring")]),
     }
 

@@ -88,5 +88,6 @@ def test_training_kinds_are_listed_and_an_unknown_kind_is_422_naming_the_known_o
     assert "graspnet" in response.json()["detail"]
     assert client.get("/api/training-runs", params={"step_id": pick}).json()["total"] == 0
     assert client.get("/api/training-runs", params={"kind": "telepathy"}).status_code == 422
-    listed = client.get("/api/training-runs", params={"kind": "graspnet"})
-    assert listed.status_code == 200 and listed.json()["total"] == 0
+    listed = client.get("/api/training-runs", params={"kind": "graspnet"})  # every run so far is one
+    every = client.get("/api/training-runs").json()["total"]
+    assert listed.status_code == 200 and listed.json()["total"] == every

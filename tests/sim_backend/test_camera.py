@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sim_backend.robot import Pose
-from sim_backend.scene import OBJECT_LIBRARY
+from sim_backend.scene import HELD_OUT_OBJECTS, OBJECT_LIBRARY
 from sim_backend.sim_panda import top_down_orientation
 
 BOX = 128  # the operator's blue box at the centre of the image
@@ -38,7 +38,9 @@ def test_frame_is_rgb_480x640_with_metric_depth(robot):
     assert frame.rgb.std() > 5  # an image of something, not a blank
 
 
-@pytest.mark.parametrize("name", list(OBJECT_LIBRARY))
+# The held-out set has long objects (a screwdriver, a stapler) whose whole length does not fit the
+# network's window, as in the field: only their grasped part does.
+@pytest.mark.parametrize("name", [n for n in OBJECT_LIBRARY if n not in HELD_OUT_OBJECTS])
 def test_hovering_30cm_above_an_object_puts_it_in_the_central_box(robot, name):
     robot.add_object(name, position=(0.5, 0.05), yaw=0.4)
     robot.wait(0.3)
