@@ -169,8 +169,11 @@ def test_the_path_of_the_last_replay_is_drawn(viewer_app, viewer):
     assert response.status_code == 202, response.text
     run_id = response.json()["id"]
     wait_for(lambda: client.get(f"/api/replays/{run_id}").json()["status"] == "succeeded", 60, "the replay")
+    # the view draws the path as it is traced: wait for it to reach the last step
     snapshot = wait_for(lambda: (s := viewer.snapshot())["replay_run_id"] == run_id
-                        and len(s["replay_path"]) > 20 and s, 10, "the replay's path")
+                        and len(s["replay_path"]) > 20
+                        and np.linalg.norm(np.array(s["replay_path"][-1]) - last) < 0.01 and s,
+                        10, "the replay's path to reach the last step")
     path = np.array(snapshot["replay_path"])
     # from home through the first step to the last one, every sample in the workspace
     assert np.linalg.norm(path[0] - start) < 0.03
