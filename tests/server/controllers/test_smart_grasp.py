@@ -138,6 +138,7 @@ def test_a_pick_step_without_a_model_falls_back_to_cartesian_and_says_so(cell):
     assert f"pick step {steps[1].index + 1} has no trained model" in result.details["fallback_reason"]
 
 
+@pytest.mark.long
 def test_in_real_time_under_a_cpu_hog_the_servo_still_converges_and_reports_its_loop_rate(cell):
     """Three processes spin on the two cores while the servo runs on a real-time simulator: each
     iteration's frame and network take longer, which may cost the servo speed but not success

@@ -12,7 +12,7 @@ import pytest
 from server.bench.grasp import DEMONSTRATED_AT, Placement, Workcell, metres_per_pixel, run_trial
 from server.geometry import rotate_vector
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+pytestmark = [pytest.mark.long, pytest.mark.timeout(900)]
 
 
 def _trained_cell(tmp_path_factory, name: str) -> Workcell:
