@@ -42,12 +42,15 @@ def browser():
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    """One ``cobot serve`` for the module (simulation as fast as it goes, no auto-training)."""
-    from server.process import ServerProcess
+def server(tmp_path_factory, request):
+    """One ``cobot serve`` for the module (simulation as fast as it goes, no auto-training), with
+    its 3D view on a free port if the module sets ``WITH_3D_VIEW = True``."""
+    from server.process import ServerProcess, free_port
 
-    process = ServerProcess(tmp_path_factory.mktemp("ui-server") / "data",
-                            {"COBOT_AUTO_TRAIN": "false", "COBOT_REALTIME": "false"})
+    env = {"COBOT_AUTO_TRAIN": "false", "COBOT_REALTIME": "false"}
+    if getattr(request.module, "WITH_3D_VIEW", False):
+        env |= {"COBOT_VISER_ENABLED": "true", "COBOT_VISER_PORT": str(free_port())}
+    process = ServerProcess(tmp_path_factory.mktemp("ui-server") / "data", env)
     process.start()
     yield process
     process.stop()

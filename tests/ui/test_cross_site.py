@@ -43,17 +43,7 @@ ATTACK = """async ({api, viser, version}) => {
 }"""
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    """A ``cobot serve`` with its 3D view (hand-guiding on: no token) on a free port."""
-    from server.process import ServerProcess
-
-    process = ServerProcess(tmp_path_factory.mktemp("ui-cross-site") / "data",
-                            {"COBOT_AUTO_TRAIN": "false", "COBOT_REALTIME": "false",
-                             "COBOT_VISER_ENABLED": "true", "COBOT_VISER_PORT": str(free_port())})
-    process.start()
-    yield process
-    process.stop()
+WITH_3D_VIEW = True  # the shared server fixture (conftest.py) starts the 3D view too
 
 
 @pytest.fixture(scope="module")

@@ -3,21 +3,9 @@ demand, and told which demonstration the page has open."""
 
 from __future__ import annotations
 
-import pytest
 from playwright.sync_api import expect
 
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    """A ``cobot serve`` with its 3D view on a free port (the other modules' servers have none)."""
-    from server.process import ServerProcess, free_port
-
-    process = ServerProcess(tmp_path_factory.mktemp("ui-viewer") / "data",
-                            {"COBOT_AUTO_TRAIN": "false", "COBOT_REALTIME": "false",
-                             "COBOT_VISER_ENABLED": "true", "COBOT_VISER_PORT": str(free_port())})
-    process.start()
-    yield process
-    process.stop()
+WITH_3D_VIEW = True  # the shared server fixture (conftest.py) starts the 3D view too
 
 
 def test_the_page_shows_the_3d_view_and_tells_it_the_open_demonstration(page, api, lab, screenshots):
